@@ -1,0 +1,28 @@
+# seanav_jax: `make train` sets up .venv if missing, then trains; `make test` runs the suite.
+PYTHON ?= python3
+VENV   ?= .venv
+PY     := $(VENV)/bin/python
+ARGS   ?=
+
+.PHONY: install train test evaluate bench clean
+
+$(VENV)/.installed: pyproject.toml
+	$(PYTHON) -m venv $(VENV)
+	$(PY) -m pip install -q --upgrade pip
+	$(PY) -m pip install -q -e '.[test]'
+	touch $@
+
+install: $(VENV)/.installed
+
+# Trains the paper preset on a GPU, or says so and trains the CPU preset (~15 min on 2 cores).
+train: install
+	$(PY) -m seanav_jax.experiments.train $(ARGS)
+
+test: install
+	$(PY) -m pytest -q $(ARGS)
+
+evaluate: install
+	$(PY) -m seanav_jax.experiments.evaluate $(ARGS)
+
+clean:
+	rm -rf $(VENV) .pytest_cache

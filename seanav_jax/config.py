@@ -1,0 +1,274 @@
+"""Every constant of seanav_jax in frozen dataclasses, composed with ``dataclasses.replace``.
+
+Values from the SEA-Nav paper cite their place (§, Eq., Table). Values the paper leaves
+open are marked OPEN with the reason for the choice. Nothing derived is stored here:
+derived quantities (steps per episode, batch sizes) are computed where they are used.
+"""
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass, field
+
+TERMINATIONS = ("goal_dwell", "immediate", "fixed_timeout")
+
+
+@dataclass(frozen=True)
+class BodyConfig:
+    """The Go2 trunk and its collision shape (paper Fig. 3).
+
+    The footprint is a row of circles along the body axis: exact circle-vs-box and
+    circle-vs-circle geometry, and a head circle that can grow on its own.
+    """
+
+    length: float = 0.70  # m, Go2 trunk incl. head (public Unitree figures)
+    width: float = 0.31  # m
+    height: float = 0.40  # m, standing height of the trunk box top
+    mass: float = 15.0  # kg, Go2 nominal
+    circle_x: tuple[float, ...] = (-0.19, 0.0, 0.19)  # m, circle centres along the body x axis
+    circle_r: float = 0.165  # m; covers 0.33 x 0.71 m, the trunk's footprint
+    expansion: bool = True  # §3.5: detect collisions with the enlarged shape
+    # OPEN: the paper shows the expanded shape (Fig. 3) without numbers. We grow every
+    # circle by 3 cm and the head circle by 7 cm more: a band that is widest where the
+    # robot moves, and small enough that the expanded shape (front 0.455 m, sides 0.195 m
+    # from the centre) fits the 0.5 m clearance that starts are drawn with.
+    expand_margin: float = 0.03  # m
+    head_extra: float = 0.07  # m
+    head_shift: float = 0.0  # m
+
+
+@dataclass(frozen=True)
+class ServoConfig:
+    """Velocity servo standing in for the locomotion controller's closed-loop response.
+
+    OPEN (the paper uses a learned controller): a first-order lag towards the command with
+    acceleration limits. Traction caps the linear acceleration at friction * g, and the
+    servo computes force for the nominal mass, so mass and friction perturbations
+    (Table 5) change the response as they would on a robot.
+    """
+
+    tau_lin: float = 0.10  # s, lag time constant of vx, vy (Go2 MPC/RL controllers settle in ~0.2-0.3 s)
+    tau_yaw: float = 0.08  # s
+    accel_lin: float = 3.0  # m/s^2, nominal linear acceleration limit
+    accel_yaw: float = 6.0  # rad/s^2
+    # Physical saturation of the command (what the robot can do at all). The soft Eq. 3
+    # bounds are tighter; the l_reg ablation clips to those instead.
+    cmd_low: tuple[float, float, float] = (-1.0, -1.0, -2.0)
+    cmd_high: tuple[float, float, float] = (2.0, 1.0, 2.0)
+    friction: float = 1.0  # nominal ground friction coefficient
+    gravity: float = 9.81  # m/s^2
+
+
+@dataclass(frozen=True)
+class SensorConfig:
+    """Rays and observation timing (§3.2)."""
+
+    n_rays: int = 31
+    fov: tuple[float, float] = (-math.pi / 2, math.pi / 2)  # rad, resolution pi/30
+    ray_min: float = 0.1  # m
+    ray_max: float = 5.0  # m
+    ray_period: int = 5  # control steps between ray/goal refreshes (10 Hz at 50 Hz)
+    ray_history: int = 5  # frames of rays (§3.2); 1 for the `history` ablation
+    proprio_history: int = 10  # frames of proprio (§3.2); 1 for the `history` ablation
+    use_proprio: bool = True  # False zeroes the proprio input (the `proprio` ablation)
+
+
+@dataclass(frozen=True)
+class RewardConfig:
+    """Weights of Table 4 and the open constants of Eq. 1-2. A zero weight turns a term off."""
+
+    clear: float = 6.0
+    collision: float = 300.0
+    guide: float = 2.0
+    stuck: float = 1.0
+    reach: float = 50.0
+    lin_vel_z: float = 10.0
+    ang_vel_xy: float = 0.5
+    joint_rate: float = 0.01
+    track: float = 0.1
+    v_sigma: float = 0.5  # m/s, Table 6
+    # OPEN: w in Eq. 1. We use v_sigma, the largest value of the far branch, so arriving
+    # at the goal never lowers the directional reward.
+    w: float = 0.5
+    d_stuck: float = 0.2  # m, Table 6
+    # OPEN: "past 10 steps". At 50 Hz 10 steps are 0.2 s and the 0.2 m threshold would flag
+    # any motion slower than 1 m/s, so the position history is sampled at the 10 Hz
+    # perception rate: 10 samples span 1 s (stuck = slower than ~0.2 m/s).
+    stuck_samples: int = 10
+    stuck_period: int = 5  # control steps between samples
+    # OPEN: legged_gym convention, reward = sum(weight * term) * dt, so the weights of
+    # Table 4 are per second.
+    scale_by_dt: bool = True
+
+
+@dataclass(frozen=True)
+class RandomizationConfig:
+    """Domain randomization, Table 5. Each switch turns one row off."""
+
+    obs_noise: bool = True
+    gravity_noise: float = 0.05
+    lin_vel_noise: float = 0.1  # m/s
+    ang_vel_noise: float = 0.2  # rad/s
+    ray_noise: float = 0.2  # m, added to the distance before clipping and log
+    cmd_noise: bool = True
+    cmd_lin_noise: float = 0.2  # m/s, fresh each control step
+    cmd_ang_noise: float = 0.3  # rad/s
+    dynamics: bool = True
+    # Table 5 prints U(-0.2, 1.25) for the friction factor; a negative friction is not
+    # physical, so we read it as U(0.2, 1.25).
+    friction_range: tuple[float, float] = (0.2, 1.25)
+    mass_delta: float = 1.5  # kg, U(-1.5, 1.5)
+
+
+@dataclass(frozen=True)
+class SceneConfig:
+    """Obstacle slots and the training layout (§3.5, 'Efficient Environment Design')."""
+
+    max_obstacles: int = 64  # K slots per compiled scene, the 4 arena walls included
+    wall_thickness: float = 0.1  # m
+    # Training layout: a grid of rooms, one room per episode. Rows grow in obstacle
+    # density, columns in room size (compact rooms keep interactions frequent).
+    grid: tuple[int, int] = (10, 10)
+    room_size: tuple[float, float] = (6.0, 10.0)  # m, side of the smallest / largest room
+    coverage: tuple[float, float] = (0.02, 0.24)  # fraction of the floor, sparsest / densest row
+    trap_min_coverage: float = 0.08  # rooms at least this dense also get concave wall traps
+    start_clearance: float = 0.5  # m, free space around start and goal
+    min_goal_distance: float = 2.0  # m, training episodes (evaluation uses 6 m)
+
+
+@dataclass(frozen=True)
+class EnvConfig:
+    """The navigation task: timing, termination, and its parts."""
+
+    dt: float = 0.02  # s, 50 Hz control (§3.2)
+    physics_substeps: int = 1  # MJX steps per control step
+    episode_s: float = 60.0  # s, Table 6
+    termination: str = "goal_dwell"  # one of TERMINATIONS
+    d_sigma: float = 0.5  # m, Table 6
+    t_stay: float = 1.0  # s, Table 6
+    clip_to_safe_range: bool = False  # True for the l_reg ablation: hard-clip to Eq. 3 bounds
+    body: BodyConfig = field(default_factory=BodyConfig)
+    servo: ServoConfig = field(default_factory=ServoConfig)
+    sensor: SensorConfig = field(default_factory=SensorConfig)
+    reward: RewardConfig = field(default_factory=RewardConfig)
+    randomization: RandomizationConfig = field(default_factory=RandomizationConfig)
+    scene: SceneConfig = field(default_factory=SceneConfig)
+
+    def __post_init__(self):
+        if self.termination not in TERMINATIONS:
+            raise ValueError(f"termination={self.termination!r}; valid: {', '.join(TERMINATIONS)}")
+
+
+@dataclass(frozen=True)
+class ActionLossConfig:
+    """Eq. 3 (velocity regularization) and Eq. 4 (Lipschitz smoothness) of §3.4."""
+
+    a_min: tuple[float, float, float] = (-0.5, -0.8, -1.2)
+    a_max: tuple[float, float, float] = (1.5, 0.8, 1.2)
+    tau: tuple[float, float, float] = (1.25, 0.6, 1.0)
+    pairs: tuple[tuple[int, int], ...] = ((0, 1), (0, 2), (1, 2))
+    # OPEN: the weight of L_reg in the total loss. 1.0: the penalty is quadratic in the
+    # excess, so it only bites outside the safe range.
+    reg_coef: float = 1.0
+    lambda_pi: float = 1.0  # Table 6
+    lambda_v: float = 0.1  # Table 6
+    # OPEN: the weight of L_smth in the total loss (the paper folds it into lambdas).
+    smth_coef: float = 1.0
+
+
+@dataclass(frozen=True)
+class NetworkConfig:
+    """Fig. 2: two history encoders to 16-d latents, actor and critic MLPs [512, 256, 128]."""
+
+    hidden: tuple[int, ...] = (512, 256, 128)
+    encoder_hidden: tuple[int, ...] = (64,)  # OPEN: encoder depth; one small hidden layer
+    latent: int = 16
+    init_log_std: float = -0.5  # OPEN: initial exploration std exp(-0.5) = 0.61 in command units
+
+
+@dataclass(frozen=True)
+class PPOConfig:
+    """PPO constants. The paper gives none but the batch (Table 6); OPEN values follow
+    common legged-robot PPO practice (rsl_rl / legged_gym defaults)."""
+
+    num_envs: int = 1280  # Table 6
+    unroll: int = 48  # Table 6: batch 1280 x 48
+    num_minibatches: int = 4  # rsl_rl default
+    epochs: int = 5  # rsl_rl default
+    gamma: float = 0.99
+    gae_lambda: float = 0.95
+    clip_eps: float = 0.2
+    value_coef: float = 1.0
+    entropy_coef: float = 0.005
+    lr: float = 3e-4
+    lr_final_frac: float = 0.1  # OPEN: linear decay to 10 % over the run, a stable end of training
+    max_grad_norm: float = 1.0
+    adam_b1: float = 0.9
+    adam_b2: float = 0.999
+    adam_eps: float = 1e-8
+    reward_scale: float = 1.0
+    action_loss: ActionLossConfig = field(default_factory=ActionLossConfig)
+    network: NetworkConfig = field(default_factory=NetworkConfig)
+
+
+@dataclass(frozen=True)
+class TrainConfig:
+    """A whole training run."""
+
+    total_steps: int = 60_000_000  # environment steps per seed
+    seeds: int = 3  # trained at once with jax.vmap
+    chunk_updates: int = 50  # PPO updates per compiled chunk (progress/checkpoint cadence)
+    env: EnvConfig = field(default_factory=EnvConfig)
+    ppo: PPOConfig = field(default_factory=PPOConfig)
+
+
+def replace(cfg, **changes):
+    """``dataclasses.replace`` that also takes dotted paths: replace(cfg, **{'env.dt': 0.01})."""
+    nested: dict[str, dict] = {}
+    flat = {}
+    for k, v in changes.items():
+        head, _, rest = k.partition(".")
+        if rest:
+            nested.setdefault(head, {})[rest] = v
+        else:
+            flat[k] = v
+    for head, sub in nested.items():
+        flat[head] = replace(getattr(cfg, head), **sub)
+    names = {f.name for f in dataclasses.fields(cfg)}
+    bad = sorted(set(flat) - names)
+    if bad:
+        raise ValueError(f"unknown field {bad[0]!r} of {type(cfg).__name__}; valid: {', '.join(sorted(names))}")
+    return dataclasses.replace(cfg, **flat)
+
+
+PRESETS = {
+    # The paper's geometry: 1280 envs x 48 steps, three seeds vmapped, on one GPU.
+    "paper": TrainConfig(),
+    # A CPU run that finishes in about 15 minutes on 2 cores.
+    "cpu": TrainConfig(total_steps=3_000_000, seeds=1, chunk_updates=10,
+                       ppo=PPOConfig(num_envs=128, unroll=48)),
+    # Seconds, for tests and smoke runs.
+    "tiny": TrainConfig(total_steps=2 * 16 * 8, seeds=1, chunk_updates=1,
+                        ppo=PPOConfig(num_envs=16, unroll=8, num_minibatches=2, epochs=1,
+                                      network=NetworkConfig(hidden=(32, 32), encoder_hidden=(16,), latent=8))),
+}
+
+
+def from_dict(cls, data: dict):
+    """Rebuild a (nested) config dataclass from ``dataclasses.asdict`` output (lists -> tuples).
+
+    Unknown keys are an error naming the key and the valid ones; missing keys keep defaults.
+    """
+    names = {f.name: f for f in dataclasses.fields(cls)}
+    kwargs = {}
+    for key, value in data.items():
+        if key not in names:
+            raise ValueError(f"unknown field {key!r} of {cls.__name__}; valid: {', '.join(sorted(names))}")
+        default = getattr(cls(), key)
+        if dataclasses.is_dataclass(default):
+            kwargs[key] = from_dict(type(default), value)
+        elif isinstance(value, list):
+            kwargs[key] = tuple(tuple(v) if isinstance(v, list) else v for v in value)
+        else:
+            kwargs[key] = value
+    return cls(**kwargs)

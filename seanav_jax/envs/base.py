@@ -1,0 +1,322 @@
+"""The base dynamics tier: the Go2 trunk on planar joints in MJX, a velocity servo, analytic
+obstacle contact, rays, rewards and termination, as pure functions.
+
+``BaseNavEnv(cfg)`` holds only static things (the config, the compiled MJX model); every
+method is a pure function of its arguments:
+
+- ``reset(key) -> EnvState``: a fresh training room (``scenes.training_room``).
+- ``reset_to(key, scene, trial) -> EnvState``: a given arena and start/goal (evaluation).
+- ``physics_step(state, action) -> (EnvState, Transition)``: one 50 Hz control step, no reset.
+- ``step(state, action) -> (EnvState, Transition)``: ``physics_step`` plus auto-reset where
+  the episode ended; ``Transition.next_obs`` is the observation before the reset.
+- ``refresh_spares(states, key) -> states``: batched; draws the rooms that the next
+  auto-resets will use. Drawing a room costs more than a physics step, so the trainer
+  calls this once per rollout instead of drawing one inside every step.
+
+Frames: world x/y on the floor; the command and velocities in observations are in the
+robot frame (x forward, y left).
+"""
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+import mujoco
+import numpy as np
+from mujoco import mjx
+
+from seanav_jax.config import ActionLossConfig, EnvConfig
+from seanav_jax.envs import geometry, randomization, sensors, termination
+from seanav_jax.envs.assets import base_trunk_mjcf
+from seanav_jax.envs.types import Observation, Obstacles, Scene, Transition, Trial
+from seanav_jax.rewards.table import RewardInputs, weighted_terms
+
+
+class EnvState(NamedTuple):
+    """Per-environment state of the base tier (no batch axis; vmap adds one).
+
+    data: mjx.Data, qpos = (x, y, yaw), qvel = (vx, vy, yaw rate), world frame.
+    scene: the arena. goal: (2,) m. obs: the current Observation.
+    prev_action: (3,) last saturated command. pos_hist: (S, 2) positions sampled every
+    ``stuck_period`` steps; yaw_rate_hist: (S,) yaw rates sampled alike.
+    step: control steps since reset. dwell: consecutive steps within d_sigma.
+    dynamics: friction and mass of this episode. collided / reached: flags over the
+    episode so far. spare_scene / spare_trial: the episode the next auto-reset starts
+    (drawn in batches by ``refresh_spares``, off the per-step path). key: PRNG key.
+    """
+
+    data: mjx.Data
+    scene: Scene
+    goal: jax.Array
+    obs: Observation
+    prev_action: jax.Array
+    pos_hist: jax.Array
+    yaw_rate_hist: jax.Array
+    step: jax.Array
+    dwell: jax.Array
+    dynamics: randomization.Dynamics
+    collided: jax.Array
+    reached: jax.Array
+    spare_scene: Scene
+    spare_trial: Trial
+    key: jax.Array
+
+
+def body_circles(cfg: EnvConfig, expanded: bool) -> tuple[np.ndarray, np.ndarray]:
+    """Collision circles of the trunk in the body frame: centres (C, 2) m and radii (C,) m.
+
+    ``expanded`` grows every circle by ``expand_margin`` and the head (front) circle by
+    ``head_extra`` more, moved ``head_shift`` forward (paper Fig. 3).
+    """
+    b = cfg.body
+    xs = np.asarray(b.circle_x, np.float32)
+    centers = np.stack([xs, np.zeros_like(xs)], -1)
+    radii = np.full(xs.shape, b.circle_r, np.float32)
+    if expanded:
+        radii = radii + b.expand_margin
+        head = int(np.argmax(xs))
+        radii[head] += b.head_extra
+        centers[head, 0] += b.head_shift
+    return centers, radii
+
+
+def _clip_norm(v: jax.Array, limit) -> jax.Array:
+    n = jnp.linalg.norm(v)
+    return v * jnp.minimum(1.0, limit / jnp.maximum(n, 1e-9))
+
+
+class BaseNavEnv:
+    """SEA-Nav on the planar trunk. See the module docstring for the interface."""
+
+    action_size = 3
+
+    def __init__(self, cfg: EnvConfig = EnvConfig()):
+        self.cfg = cfg
+        sub_dt = cfg.dt / cfg.physics_substeps
+        mj_model = mujoco.MjModel.from_xml_string(base_trunk_mjcf(cfg.body, sub_dt))
+        mj_data = mujoco.MjData(mj_model)
+        mujoco.mj_forward(mj_model, mj_data)
+        full_m = np.zeros((mj_model.nv, mj_model.nv))
+        mujoco.mj_fullM(mj_model, mj_data, full_m)
+        self.mass_matrix = jnp.asarray(full_m, jnp.float32)  # (3, 3), constant for this body
+        self.mj_model = mj_model
+        self.model = mjx.put_model(mj_model)
+        self._data0 = mjx.make_data(self.model)
+        self.episode_steps = int(round(cfg.episode_s / cfg.dt))
+        self.dwell_needed = int(round(cfg.t_stay / cfg.dt))
+        phys_c, phys_r = body_circles(cfg, expanded=False)
+        exp_c, exp_r = body_circles(cfg, expanded=True)
+        self._phys_circles = (jnp.asarray(phys_c), jnp.asarray(phys_r))
+        self._exp_circles = (jnp.asarray(exp_c), jnp.asarray(exp_r))
+        self._train_circles = self._exp_circles if cfg.body.expansion else self._phys_circles
+        safe = ActionLossConfig()
+        self._safe_low, self._safe_high = jnp.asarray(safe.a_min), jnp.asarray(safe.a_max)
+
+    # ------------------------------------------------------------------ reset
+    def reset(self, key: jax.Array) -> EnvState:
+        """A new episode in a freshly drawn training room."""
+        from seanav_jax.envs.scenes import training_room
+
+        k_room, k_rest = jax.random.split(key)
+        scene, trial = training_room(k_room, self.cfg.scene)
+        return self.reset_to(k_rest, scene, trial)
+
+    def reset_to(self, key: jax.Array, scene: Scene, trial: Trial) -> EnvState:
+        """A new episode in ``scene`` starting at trial.start = (x, y, yaw), goal trial.goal."""
+        cfg = self.cfg
+        k_dyn, k_prop, k_ray, k_next = jax.random.split(key, 4)
+        start = jnp.asarray(trial.start, jnp.float32)
+        data = self._data0.replace(qpos=start, qvel=jnp.zeros(3))
+        dynamics = randomization.sample_dynamics(k_dyn, cfg.randomization, cfg.servo, cfg.body)
+        dist = self._rays(start, scene.obstacles)
+        ray_frame = sensors.log_rays(dist + randomization.ray_noise(k_ray, cfg.sensor.n_rays, cfg.randomization), cfg.sensor)
+        prev_action = jnp.zeros(3)
+        frame = self._proprio(k_prop, prev_action, jnp.zeros(2), jnp.float32(0.0))
+        goal = jnp.asarray(trial.goal, jnp.float32)
+        obs = Observation(
+            rays=jnp.tile(ray_frame, (cfg.sensor.ray_history, 1)),
+            proprio=jnp.tile(frame, (cfg.sensor.proprio_history, 1)),
+            goal=sensors.world_to_body(goal - start[:2], start[2]),
+        )
+        s = cfg.reward.stuck_samples
+        return EnvState(
+            data=data, scene=scene, goal=goal, obs=obs, prev_action=prev_action,
+            pos_hist=jnp.tile(start[:2], (s, 1)), yaw_rate_hist=jnp.zeros(s),
+            step=jnp.int32(0), dwell=jnp.int32(0), dynamics=dynamics,
+            collided=jnp.bool_(False), reached=jnp.bool_(False),
+            spare_scene=scene, spare_trial=Trial(start, goal), key=k_next,
+        )
+
+    def refresh_spares(self, states: EnvState, key: jax.Array) -> EnvState:
+        """New training rooms for the next auto-reset of every env (leading batch axis)."""
+        from seanav_jax.envs.scenes import training_room
+
+        n = states.step.shape[0]
+        scenes, trials = jax.vmap(lambda k: training_room(k, self.cfg.scene))(jax.random.split(key, n))
+        return states._replace(spare_scene=scenes, spare_trial=trials)
+
+    # ------------------------------------------------------------------ pieces
+    def _rays(self, pose: jax.Array, obstacles: Obstacles) -> jax.Array:
+        """True ray distances (m), (31,), from the trunk centre at pose (x, y, yaw)."""
+        s = self.cfg.sensor
+        dirs = geometry.ray_directions(pose[2], s.n_rays, s.fov)
+        return geometry.ray_distances(pose[:2], dirs, obstacles, s.ray_max)
+
+    def _proprio(self, key, prev_action, vel_body_xy, yaw_rate) -> jax.Array:
+        """Noisy 12-d proprio frame; zeros when the proprio input is ablated."""
+        if not self.cfg.sensor.use_proprio:
+            return jnp.zeros(12)
+        clean = sensors.proprio_frame(
+            jnp.array([0.0, 0.0, -1.0]), prev_action,
+            jnp.concatenate([vel_body_xy, jnp.zeros(1)]), jnp.stack([0.0, 0.0, yaw_rate]),
+        )
+        return clean + randomization.proprio_noise(key, self.cfg.randomization)
+
+    def _servo_force(self, data, command, dynamics) -> jax.Array:
+        """Generalized force (3,) that realises the servo's acceleration on the MJX body.
+
+        The servo aims at command (robot frame) with lags tau and acceleration limits; it
+        sizes force for the nominal mass, so the real acceleration scales by
+        m_nominal / m; traction caps the linear acceleration at friction * g.
+        """
+        sv, body = self.cfg.servo, self.cfg.body
+        yaw = data.qpos[2]
+        v_body = sensors.world_to_body(data.qvel[:2], yaw)
+        acc = _clip_norm((command[:2] - v_body) / sv.tau_lin, sv.accel_lin)
+        acc_yaw = jnp.clip((command[2] - data.qvel[2]) / sv.tau_yaw, -sv.accel_yaw, sv.accel_yaw)
+        mass_ratio = body.mass / dynamics.mass
+        grip = dynamics.friction * sv.gravity
+        acc = _clip_norm(acc * mass_ratio, grip)
+        acc_yaw = jnp.clip(acc_yaw * mass_ratio, -sv.accel_yaw * grip / (sv.friction * sv.gravity),
+                           sv.accel_yaw * grip / (sv.friction * sv.gravity))
+        qacc = jnp.concatenate([sensors.body_to_world(acc, yaw), acc_yaw[None]])
+        return self.mass_matrix @ qacc
+
+    def _block(self, qpos, qvel, obstacles: Obstacles):
+        """Push the physical (unexpanded) footprint out of obstacles and cancel the velocity
+        into them; returns corrected (qpos, qvel)."""
+        centers, radii = self._phys_circles
+        for _ in range(2):  # two passes settle corners where two surfaces meet
+            world = qpos[:2] + sensors.body_to_world(centers, qpos[2])  # (C, 2)
+            depth = radii[:, None] - geometry.obstacle_sdf(world, obstacles)  # (C, K)
+            normals = geometry.obstacle_normals(world, obstacles)  # (C, K, 2)
+            deepest = jnp.argmax(depth, axis=0)  # per obstacle, its deepest circle
+            d = jnp.maximum(jnp.take_along_axis(depth, deepest[None], 0)[0], 0.0)  # (K,)
+            n = jnp.take_along_axis(normals, deepest[None, :, None], 0)[0]  # (K, 2)
+            qpos = qpos.at[:2].add(jnp.sum(d[:, None] * n, axis=0))
+            inward = jnp.minimum(n @ qvel[:2], 0.0) * (d > 0.0)
+            qvel = qvel.at[:2].add(-jnp.sum(inward[:, None] * n, axis=0))
+        return qpos, qvel
+
+    def _collides(self, pose, obstacles: Obstacles, circles) -> jax.Array:
+        centers, radii = circles
+        world = pose[:2] + sensors.body_to_world(centers, pose[2])
+        return jnp.any(geometry.obstacle_sdf(world, obstacles) < radii[:, None])
+
+    @staticmethod
+    def _move_obstacles(scene: Scene, dt: float) -> Scene:
+        """Constant-velocity obstacles that bounce off the arena border (walls don't move)."""
+        ob = scene.obstacles
+        center = ob.center + ob.velocity * dt
+        limit = scene.origin + scene.half_size - ob.half
+        low = scene.origin - scene.half_size + ob.half
+        out = (center > limit) | (center < low)
+        velocity = jnp.where(out, -ob.velocity, ob.velocity)
+        return scene._replace(obstacles=ob._replace(center=center, velocity=velocity))
+
+    # ------------------------------------------------------------------ step
+    def physics_step(self, state: EnvState, action: jax.Array) -> tuple[EnvState, Transition]:
+        """One control step (dt) without auto-reset."""
+        cfg = self.cfg
+        k_cmd, k_prop, k_ray, k_next = jax.random.split(state.key, 4)
+        command = jnp.asarray(action, jnp.float32)
+        if cfg.clip_to_safe_range:
+            command = jnp.clip(command, self._safe_low, self._safe_high)
+        command = jnp.clip(command, jnp.asarray(cfg.servo.cmd_low), jnp.asarray(cfg.servo.cmd_high))
+        executed = command + randomization.command_noise(k_cmd, cfg.randomization)
+
+        data = state.data
+        for _ in range(cfg.physics_substeps):
+            data = data.replace(qfrc_applied=self._servo_force(data, executed, state.dynamics))
+            data = mjx.step(self.model, data)
+        scene = self._move_obstacles(state.scene, cfg.dt)
+        qpos, qvel = self._block(data.qpos, data.qvel, scene.obstacles)
+        data = data.replace(qpos=qpos, qvel=qvel)
+
+        pos, yaw = qpos[:2], qpos[2]
+        v_body = sensors.world_to_body(qvel[:2], yaw)
+        yaw_rate = qvel[2]
+        dist = self._rays(qpos, scene.obstacles)
+        collision = self._collides(qpos, scene.obstacles, self._train_circles)
+        collision_expanded = self._collides(qpos, scene.obstacles, self._exp_circles)
+
+        to_goal = state.goal - pos
+        goal_dist = jnp.linalg.norm(to_goal)
+        inside = goal_dist < cfg.d_sigma
+        dwell = termination.dwell_steps_after(state.dwell, inside)
+        step = state.step + 1
+
+        rc = cfg.reward
+        sample = step % rc.stuck_period == 0
+        pos_hist = jnp.where(sample, sensors.push_history(state.pos_hist, pos), state.pos_hist)
+        yaw_rate_hist = jnp.where(sample, sensors.push_history(state.yaw_rate_hist[:, None], yaw_rate[None])[:, 0],
+                                  state.yaw_rate_hist)
+        max_disp = jnp.max(jnp.linalg.norm(pos_hist - pos, axis=-1))
+        stuck = max_disp < rc.d_stuck
+
+        dirs = geometry.ray_directions(yaw, cfg.sensor.n_rays, cfg.sensor.fov)
+        inputs = RewardInputs(
+            vx=v_body[0], vz=jnp.float32(0.0), forward_xy=jnp.stack([jnp.cos(yaw), jnp.sin(yaw)]),
+            clear_dir_xy=dirs[jnp.argmax(dist)], goal_dir_xy=to_goal, goal_dist=goal_dist,
+            collision=collision, stuck=stuck, mean_yaw_rate=jnp.mean(yaw_rate_hist),
+            speed=jnp.linalg.norm(v_body), ang_vel_xy=jnp.zeros(2),
+            joint_pos=jnp.zeros(0), joint_pos_prev=jnp.zeros(0),
+            command=command, velocity=jnp.concatenate([v_body, yaw_rate[None]]),
+        )
+        terms = weighted_terms(inputs, rc, cfg.d_sigma, cfg.dt)
+        reward = sum(terms.values())
+
+        terminated = termination.goal_terminated(cfg.termination, inside, dwell, self.dwell_needed)
+        truncated = termination.time_truncated(step, self.episode_steps) & ~terminated
+
+        refresh = step % cfg.sensor.ray_period == 0
+        ray_frame = sensors.log_rays(dist + randomization.ray_noise(k_ray, cfg.sensor.n_rays, cfg.randomization), cfg.sensor)
+        obs = Observation(
+            rays=jnp.where(refresh, sensors.push_history(state.obs.rays, ray_frame), state.obs.rays),
+            proprio=sensors.push_history(state.obs.proprio, self._proprio(k_prop, command, v_body, yaw_rate)),
+            goal=jnp.where(refresh, sensors.world_to_body(to_goal, yaw), state.obs.goal),
+        )
+        collided = state.collided | collision_expanded
+        reached = state.reached | inside
+        new_state = EnvState(
+            data=data, scene=scene, goal=state.goal, obs=obs, prev_action=command,
+            pos_hist=pos_hist, yaw_rate_hist=yaw_rate_hist, step=step, dwell=dwell,
+            dynamics=state.dynamics, collided=collided, reached=reached,
+            spare_scene=state.spare_scene, spare_trial=state.spare_trial, key=k_next,
+        )
+        metrics = {
+            "goal_dist": goal_dist,
+            "collision": collision.astype(jnp.float32),
+            "collision_expanded": collision_expanded.astype(jnp.float32),
+            "speed": inputs.speed,
+            "stuck": stuck.astype(jnp.float32),
+            "episode_success": reached.astype(jnp.float32),
+            "episode_collided": collided.astype(jnp.float32),
+            "episode_seconds": step.astype(jnp.float32) * cfg.dt,
+        }
+        transition = Transition(
+            obs=state.obs, action=jnp.asarray(action, jnp.float32), reward=reward, next_obs=obs,
+            terminated=terminated, truncated=truncated, terms=terms, metrics=metrics,
+        )
+        return new_state, transition
+
+    def step(self, state: EnvState, action: jax.Array) -> tuple[EnvState, Transition]:
+        """``physics_step``, then a fresh episode (in the spare room) wherever this one ended."""
+        new_state, transition = self.physics_step(state, action)
+        done = transition.terminated | transition.truncated
+        k_reset, k_keep = jax.random.split(new_state.key)
+        fresh = self.reset_to(k_reset, state.spare_scene, state.spare_trial)
+        new_state = new_state._replace(key=k_keep)
+        new_state = jax.tree.map(lambda a, b: jnp.where(done, a, b), fresh, new_state)
+        return new_state, transition

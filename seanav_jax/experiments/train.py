@@ -1,0 +1,174 @@
+"""Train SEA-Nav (what ``make train`` runs).
+
+    python -m seanav_jax.experiments.train [--preset paper|cpu|tiny] [--name NAME]
+        [--resume RUN_DIR] [--minutes M] [--set field.path=value ...] [--disable r_stuck ...]
+
+Writes runs/<name>/: config.json, metrics.csv, tb/, checkpoints/, and when the run is
+complete policy.npz (+ provenance), learning_curves.png and eval.json. Long runs fit
+10-minute pieces: --minutes stops at a chunk boundary, --resume continues bitwise.
+"""
+from __future__ import annotations
+
+import json
+import sys
+import time
+from pathlib import Path
+
+import jax
+import numpy as np
+
+from seanav_jax.config import PRESETS, TrainConfig, replace
+from seanav_jax.envs.base import BaseNavEnv
+from seanav_jax.experiments.cli import ArgumentParser, fail
+from seanav_jax.io.provenance import device_name, git_commit, provenance
+
+WALL_FILE = "wall.json"
+
+
+def parse_overrides(cfg: TrainConfig, items) -> TrainConfig:
+    """Apply 'dotted.field=value' overrides (values as JSON, else strings)."""
+    changes = {}
+    for item in items or []:
+        key, sep, text = item.partition("=")
+        if not sep or not key:
+            fail(f"--set {item!r} is not of the form field.path=value (e.g. ppo.lr=1e-4)")
+        try:
+            value = json.loads(text)
+        except json.JSONDecodeError:
+            value = text
+        changes[key] = tuple(value) if isinstance(value, list) else value
+    try:
+        return replace(cfg, **changes)
+    except (ValueError, TypeError) as e:
+        fail(f"--set: {e}")
+
+
+def default_preset() -> str:
+    return "paper" if jax.default_backend() == "gpu" else "cpu"
+
+
+def build_parser() -> ArgumentParser:
+    p = ArgumentParser(prog="python -m seanav_jax.experiments.train", description=__doc__.split("\n\n")[0])
+    p.add_argument("--preset", choices=sorted(PRESETS), default=None,
+                   help="paper (GPU default), cpu (CPU default, ~15 min on 2 cores), tiny (seconds)")
+    p.add_argument("--name", default=None, help="run name under runs/ (default: the preset)")
+    p.add_argument("--run-dir", default=None, help="explicit run directory (overrides --name)")
+    p.add_argument("--resume", default=None, metavar="RUN_DIR", help="continue the run in RUN_DIR")
+    p.add_argument("--overwrite", action="store_true", help="replace an existing run in the run directory")
+    p.add_argument("--steps", type=int, default=None, help="environment steps per seed")
+    p.add_argument("--seeds", type=int, default=None, help="seeds trained at once (vmapped)")
+    p.add_argument("--set", action="append", default=[], metavar="FIELD=VALUE", help="config override; repeatable")
+    p.add_argument("--disable", nargs="+", default=[], metavar="NAME", help="ablations (see experiments.ablate --help)")
+    p.add_argument("--minutes", type=float, default=None, help="stop after this many minutes at a chunk boundary")
+    p.add_argument("--eval-trials", type=int, default=None, help="trials per difficulty and seed in the final evaluation")
+    p.add_argument("--no-eval", action="store_true", help="skip the final evaluation")
+    p.add_argument("--seed", type=int, default=0, help="master PRNG seed")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    return p
+
+
+def resolve_config(args) -> tuple[TrainConfig, str]:
+    preset = args.preset or default_preset()
+    cfg = PRESETS[preset]
+    if args.steps is not None:
+        cfg = replace(cfg, total_steps=args.steps)
+    if args.seeds is not None:
+        cfg = replace(cfg, seeds=args.seeds)
+    if args.disable:
+        from seanav_jax.experiments.ablations import apply_ablations
+
+        try:
+            cfg = apply_ablations(cfg, args.disable)
+        except ValueError as e:
+            fail(str(e))
+    cfg = parse_overrides(cfg, args.set)
+    return cfg, preset
+
+
+def _wall(run_dir: Path) -> dict:
+    p = run_dir / WALL_FILE
+    return json.loads(p.read_text()) if p.exists() else {"train_wall_s": 0.0, "sessions": []}
+
+
+def finish_run(run_dir: Path, cfg: TrainConfig, state, eval_trials: int | None, do_eval: bool, seed: int) -> dict:
+    """Export the policy with provenance, plot the curves, run the final evaluation."""
+    from seanav_jax.io.plots import plot_learning_curves
+    from seanav_jax.io.policy import save_policy
+
+    wall = _wall(run_dir)
+    env_steps = int(np.asarray(state.env_steps)[0])
+    prov = {
+        "commit": git_commit(), "command": " ".join(wall["sessions"][0]["command"].split()) if wall["sessions"] else "",
+        "commands": [s["command"] for s in wall["sessions"]], "seeds": cfg.seeds, "master_seed": seed,
+        "device": device_name(), "train_wall_s": round(wall["train_wall_s"], 1),
+        "env_steps_per_seed": env_steps, "updates": int(np.asarray(state.update_step)[0]),
+    }
+    save_policy(run_dir / "policy.npz", state.params, cfg, prov)
+    (run_dir / "policy.json").write_text(json.dumps(prov, indent=1) + "\n")
+    if (run_dir / "metrics.csv").exists():
+        plot_learning_curves(run_dir / "metrics.csv", run_dir / "learning_curves.png")
+    summary = {"policy": str(run_dir / "policy.npz"), "provenance": prov}
+    if do_eval:
+        from seanav_jax.experiments.evaluate import DIFFICULTY_NAMES, difficulty_suites, evaluate_policy, format_table
+
+        trials = eval_trials or (100 if jax.default_backend() == "gpu" else 20)
+        t0 = time.time()
+        suites = {d: difficulty_suites(d, trials, cfg.seeds, cfg.env.scene) for d in DIFFICULTY_NAMES}
+        results = evaluate_policy(state.params, cfg, suites, seed=seed)
+        results["provenance"] = provenance(time.time() - t0, policy=str(run_dir / "policy.npz"), training=prov)
+        (run_dir / "eval.json").write_text(json.dumps(results, indent=1) + "\n")
+        print(format_table(results))
+        summary["eval"] = results
+    return summary
+
+
+def main(argv=None) -> int:
+    args = build_parser().parse_args(argv)
+    from seanav_jax.ppo.loop import run_training
+    from seanav_jax.ppo.train import make_train, num_updates_of
+
+    if args.resume:
+        run_dir = Path(args.resume)
+        cfg_path = run_dir / "config.json"
+        if not cfg_path.exists():
+            fail(f"--resume {run_dir}: no config.json there; is it a run directory?")
+        from seanav_jax.config import from_dict
+
+        cfg = from_dict(TrainConfig, json.loads(cfg_path.read_text()))
+        preset = "resumed"
+    else:
+        cfg, preset = resolve_config(args)
+        run_dir = Path(args.run_dir) if args.run_dir else Path("runs") / (args.name or preset)
+    if jax.default_backend() != "gpu" and not args.resume and args.preset is None:
+        print(f"no GPU found (JAX backend: {jax.default_backend()}); training the CPU preset "
+              f"({cfg.total_steps:,} steps, {cfg.ppo.num_envs} envs), about 15 minutes on 2 cores")
+    env = BaseNavEnv(cfg.env)
+    trainer = make_train(cfg, env)
+    t0 = time.time()
+    wall = _wall(run_dir) if args.resume else {"train_wall_s": 0.0, "sessions": []}
+    try:
+        deadline = None if args.minutes is None else t0 + 60.0 * args.minutes
+        state = run_training(cfg, env, run_dir, resume=bool(args.resume), overwrite=args.overwrite,
+                             progress=not args.quiet, seed=args.seed, deadline=deadline, trainer=trainer)
+    except (FileExistsError, ValueError) as e:
+        fail(str(e))
+    except KeyboardInterrupt:
+        print("interrupted; the last completed chunk's checkpoint is kept; continue with --resume", run_dir)
+        return 130
+    finally:
+        if run_dir.exists():
+            wall["train_wall_s"] += time.time() - t0
+            wall["sessions"].append({"command": " ".join(sys.argv), "wall_s": round(time.time() - t0, 1),
+                                     "device": device_name(), "commit": git_commit()})
+            (run_dir / WALL_FILE).write_text(json.dumps(wall, indent=1) + "\n")
+    done = int(np.asarray(state.update_step)[0])
+    if done < num_updates_of(cfg):
+        print(f"stopped at update {done}/{num_updates_of(cfg)}; continue with --resume {run_dir}")
+        return 0
+    finish_run(run_dir, cfg, state, args.eval_trials, not args.no_eval, args.seed)
+    print(f"run complete: {run_dir}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,1 @@
+"""Checkpoints and metrics on disk."""

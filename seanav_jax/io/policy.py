@@ -1,0 +1,97 @@
+"""Policy files: the trained actor-critic of S seeds plus the config it was trained with.
+
+A policy file is an ``.npz`` holding one array per parameter leaf (leading axis = seed),
+keyed by its path in the params tree, and ``__meta__``: JSON with the TrainConfig and the
+provenance of the run. Loading rebuilds the tree from the config and checks every shape.
+"""
+from __future__ import annotations
+
+import dataclasses
+import io
+import json
+import os
+import tempfile
+from pathlib import Path
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from seanav_jax.config import TrainConfig, from_dict
+from seanav_jax.envs.types import Observation
+
+SHIPPED_POLICY = Path(__file__).resolve().parent.parent / "policies" / "seanav_base.npz"
+
+
+class PolicyFileError(ValueError):
+    """A policy file that is missing, unreadable, or does not fit the network it declares."""
+
+
+def _key(path) -> str:
+    return "/".join(str(getattr(p, "key", getattr(p, "idx", p))) for p in path)
+
+
+def example_observation(cfg: TrainConfig) -> Observation:
+    """A zero observation with the shapes the env of ``cfg`` produces (unbatched)."""
+    s = cfg.env.sensor
+    return Observation(rays=jnp.zeros((s.ray_history, s.n_rays)), proprio=jnp.zeros((s.proprio_history, 12)),
+                       goal=jnp.zeros(2))
+
+
+def save_policy(path, params, cfg: TrainConfig, provenance: dict) -> Path:
+    """Write seed-stacked ``params`` (leaves (S, ...)) with their config, atomically."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    arrays = {_key(p): np.asarray(x) for p, x in jax.tree_util.tree_flatten_with_path(params)[0]}
+    meta = {"config": dataclasses.asdict(cfg), "provenance": provenance}
+    arrays["__meta__"] = np.frombuffer(json.dumps(meta).encode(), dtype=np.uint8)
+    buf = io.BytesIO()
+    np.savez(buf, **arrays)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name + ".")
+    with os.fdopen(fd, "wb") as f:
+        f.write(buf.getvalue())
+        f.flush()
+        os.fsync(f.fileno())
+    os.replace(tmp, path)
+    return path
+
+
+def load_policy(path) -> tuple[dict, TrainConfig, dict]:
+    """Read a policy file -> (params with leaves (S, ...), TrainConfig, provenance)."""
+    from seanav_jax.ppo.networks import init_policy
+
+    path = Path(path)
+    if not path.exists():
+        raise PolicyFileError(f"policy file {path} does not exist")
+    if path.is_dir():
+        raise PolicyFileError(f"policy path {path} is a directory; expected an .npz policy file")
+    try:
+        with np.load(path) as z:
+            arrays = {k: z[k] for k in z.files}
+    except Exception as e:  # zip/npz errors come in many types
+        raise PolicyFileError(f"policy file {path} is not a readable .npz ({type(e).__name__})") from None
+    if "__meta__" not in arrays:
+        raise PolicyFileError(f"policy file {path} has no __meta__ entry; write it with seanav_jax.io.policy.save_policy")
+    try:
+        meta = json.loads(arrays.pop("__meta__").tobytes().decode())
+        cfg = from_dict(TrainConfig, meta["config"])
+    except Exception as e:
+        raise PolicyFileError(f"policy file {path} has an unreadable config: {e}") from None
+    template = jax.eval_shape(lambda: init_policy(jax.random.PRNGKey(0), example_observation(cfg), cfg.ppo.network))
+    leaves, treedef = jax.tree_util.tree_flatten_with_path(template)
+    out = []
+    seeds = None
+    for p, spec in leaves:
+        k = _key(p)
+        if k not in arrays:
+            raise PolicyFileError(f"policy file {path} lacks parameter {k!r} of its declared network")
+        a = arrays.pop(k)
+        if a.shape[1:] != spec.shape:
+            raise PolicyFileError(f"policy file {path}: parameter {k!r} has shape {a.shape[1:]}, the network needs {spec.shape}")
+        seeds = a.shape[0] if seeds is None else seeds
+        if a.shape[0] != seeds:
+            raise PolicyFileError(f"policy file {path}: parameter {k!r} holds {a.shape[0]} seeds, others {seeds}")
+        out.append(jnp.asarray(a, spec.dtype))
+    if arrays:
+        raise PolicyFileError(f"policy file {path} has parameters its network does not use: {sorted(arrays)[:3]}")
+    return jax.tree_util.tree_unflatten(treedef, out), cfg, meta.get("provenance", {})

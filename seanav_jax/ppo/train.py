@@ -1,0 +1,258 @@
+"""PPO as one pure program (PureJaxRL's pattern, with named pytrees).
+
+``make_train(cfg, env)`` returns a ``Trainer``:
+  init(key) -> TrainState                    one seed
+  init_seeds(keys) -> TrainState             jitted vmap of init over keys (S, 2)
+  update(state) -> (state, metrics)          one PPO update
+  train_chunk(states, n_updates) -> (states, metrics)
+      jitted ``lax.scan`` of ``update`` over n_updates (static), vmapped over a leading seed
+      axis; the update counter lives in the state, so the same executable serves every
+      chunk of a run
+  train(key) -> (state, metrics)             the whole run; ``jax.vmap(train)(keys)`` for seeds
+
+One update: ``lax.scan`` over ``ppo.unroll`` steps of ``ppo.num_envs`` vmapped envs (only the
+actor and the env run in the scan; values of s and s' are computed after it, batched), GAE,
+``ppo.epochs`` epochs of ``ppo.num_minibatches`` shuffled minibatches, each a hand-written
+Adam step on the global-norm-clipped gradient with a linearly decaying learning rate.
+
+Run length: ``num_updates = ceil(max(1, total_steps // (num_envs * unroll)) / chunk_updates)
+* chunk_updates``, i.e. rounded up to whole chunks so that the host loop never compiles a
+second chunk shape and ``train(key)`` runs exactly the updates the host loop runs. The
+learning-rate schedule spans ``num_updates``.
+
+Metrics of one update (scalars per seed):
+  loss/{policy,value,entropy,l_reg,l_smth,total}   means over epochs x minibatches
+  ppo/{approx_kl,clip_frac,grad_norm}               means over epochs x minibatches (grad norm before clipping)
+  ppo/{lr,explained_variance,action_std}            lr of this update; 1 - Var(R - V)/Var(R) of the rollout
+  reward/mean                                       mean reward per env step (unscaled)
+  reward/<term>                                     mean of every ``transition.terms`` entry
+  env/<key>                                         ``transition.metrics``: keys starting with
+                                                    ``episode_`` averaged over steps where an episode
+                                                    ended (terminated or truncated; 0 if none ended),
+                                                    the others over all steps
+  env/episodes                                      number of episodes that ended in the update
+"""
+from __future__ import annotations
+
+import math
+from typing import Any, Callable, NamedTuple
+
+import chex
+import jax
+import jax.numpy as jnp
+from jax import lax
+
+from seanav_jax.config import TrainConfig
+from seanav_jax.envs.types import Observation
+from seanav_jax.ppo import networks
+from seanav_jax.ppo.adam import AdamState, adam_init, adam_update, clip_by_global_norm, linear_schedule
+from seanav_jax.ppo.gae import gae
+from seanav_jax.ppo.losses import PPOBatch, ppo_loss
+
+EPISODE_PREFIX = "episode_"
+
+
+class TrainState(NamedTuple):
+    """Everything one seed's run carries from update to update.
+
+    params: actor/critic params (networks.init_policy); opt_state: AdamState;
+    env_state: batched env state, leading dim num_envs; key: PRNG key;
+    update_step: () int32 updates done; env_steps: () int32 env steps done (this seed).
+    """
+
+    params: dict
+    opt_state: AdamState
+    env_state: Any
+    key: jax.Array
+    update_step: jax.Array
+    env_steps: jax.Array
+
+
+class Rollout(NamedTuple):
+    """What the env loop keeps, time-major (T, N, ...)."""
+
+    obs: Observation
+    next_obs: Observation
+    action: jax.Array
+    log_prob: jax.Array
+    reward: jax.Array
+    terminated: jax.Array
+    truncated: jax.Array
+    terms: dict
+    metrics: dict
+
+
+class Trainer(NamedTuple):
+    """The functions of one compiled training program and the sizes they imply."""
+
+    init: Callable
+    init_seeds: Callable  # jitted vmap of init over a leading axis of keys
+    update: Callable
+    train_chunk: Callable
+    train: Callable
+    num_updates: int  # updates of a whole run (whole chunks)
+    steps_per_update: int  # env steps per update and seed = num_envs * unroll
+    chunk_updates: int
+
+
+def num_updates_of(cfg: TrainConfig) -> int:
+    """Updates of a run: total_steps // (num_envs * unroll), at least 1, rounded up to whole chunks."""
+    raw = max(1, cfg.total_steps // (cfg.ppo.num_envs * cfg.ppo.unroll))
+    chunk = max(1, cfg.chunk_updates)
+    return math.ceil(raw / chunk) * chunk
+
+
+def explained_variance(values, returns):
+    """1 - Var(returns - values) / Var(returns); 0 when returns are constant."""
+    var_r = jnp.var(returns)
+    return jnp.where(var_r > 1e-12, 1.0 - jnp.var(returns - values) / jnp.maximum(var_r, 1e-12), 0.0)
+
+
+def rollout_metrics(ro: Rollout) -> dict:
+    """Reward, reward-term and env metrics of one rollout (see the module docstring)."""
+    done = jnp.logical_or(ro.terminated, ro.truncated).astype(jnp.float32)
+    n_done = jnp.sum(done)
+    out = {"reward/mean": jnp.mean(ro.reward)}
+    for name, term in ro.terms.items():
+        out[f"reward/{name}"] = jnp.mean(term)
+    for name, m in ro.metrics.items():
+        m = m.astype(jnp.float32)
+        if name.startswith(EPISODE_PREFIX):
+            out[f"env/{name}"] = jnp.sum(m * done) / jnp.maximum(n_done, 1.0)
+        else:
+            out[f"env/{name}"] = jnp.mean(m)
+    out["env/episodes"] = n_done
+    return out
+
+
+def make_train(cfg: TrainConfig, env, *, clip_value: bool = True, max_traces: int | None = None) -> Trainer:
+    """Build the training program for ``cfg`` and ``env``.
+
+    clip_value: clip the value loss around V_old (rsl_rl default; not in PPOConfig).
+    max_traces: if set, ``train_chunk``'s body is wrapped in ``chex.assert_max_traces`` (a guard
+    for tests and debugging: tracing it more often raises).
+    """
+    ppo = cfg.ppo
+    n_envs, unroll = ppo.num_envs, ppo.unroll
+    batch_size = n_envs * unroll
+    if batch_size % ppo.num_minibatches:
+        raise ValueError(f"num_envs*unroll={batch_size} is not divisible by num_minibatches={ppo.num_minibatches}")
+    mb_size = batch_size // ppo.num_minibatches
+    num_updates = num_updates_of(cfg)
+    v_reset = jax.vmap(env.reset)
+    v_step = jax.vmap(env.step)
+
+    def init(key) -> TrainState:
+        k_params, k_env, k_state = jax.random.split(key, 3)
+        env_state = v_reset(jax.random.split(k_env, n_envs))
+        obs_example = jax.tree.map(lambda x: x[0], env_state.obs)
+        params = networks.init_policy(k_params, obs_example, ppo.network, env.action_size)
+        return TrainState(
+            params=params,
+            opt_state=adam_init(params),
+            env_state=env_state,
+            key=k_state,
+            update_step=jnp.zeros((), jnp.int32),
+            env_steps=jnp.zeros((), jnp.int32),
+        )
+
+    def collect(params, env_state, key):
+        """unroll steps of all envs: (final env_state, Rollout (T, N, ...)).
+
+        The exploration noise of the whole unroll is drawn before the scan, in one call.
+        """
+        noise = jax.random.normal(key, (unroll, n_envs, env.action_size))
+
+        def env_step(state, eps):
+            obs = state.obs
+            action, logp = networks.action_from_noise(params, obs, eps)
+            state, tr = v_step(state, action)
+            return state, Rollout(
+                obs=obs, next_obs=tr.next_obs, action=action, log_prob=logp, reward=tr.reward,
+                terminated=tr.terminated, truncated=tr.truncated, terms=tr.terms, metrics=tr.metrics,
+            )
+
+        return lax.scan(env_step, env_state, noise)
+
+    def sgd_step(carry, xs):
+        """One minibatch: carry (params, opt_state), xs (minibatch, key), lr closed over."""
+        params, opt_state, lr = carry
+        mb, key = xs
+        (_, pieces), grads = jax.value_and_grad(ppo_loss, has_aux=True)(params, mb, key, ppo, clip_value=clip_value)
+        grads, gnorm = clip_by_global_norm(grads, ppo.max_grad_norm)
+        params, opt_state = adam_update(grads, opt_state, params, lr, ppo.adam_b1, ppo.adam_b2, ppo.adam_eps)
+        return (params, opt_state, lr), dict(pieces, grad_norm=gnorm)
+
+    def sgd_epochs(params, opt_state, lr, data: PPOBatch, key):
+        """ppo.epochs passes of shuffled minibatches over data (batch_size, ...).
+
+        The shuffles of all epochs come from one draw of random bits (argsort of uint32 keys)
+        and the loss keys from one split: few random kernels to compile.
+        """
+        k_perm, k_loss = jax.random.split(key)
+        perms = jnp.argsort(jax.random.bits(k_perm, (ppo.epochs, batch_size)), axis=-1)
+        loss_keys = jax.random.split(k_loss, ppo.epochs * ppo.num_minibatches)
+        loss_keys = loss_keys.reshape((ppo.epochs, ppo.num_minibatches) + loss_keys.shape[1:])
+
+        def epoch(carry, xs):
+            perm, keys = xs
+            mbs = jax.tree.map(lambda x: x[perm].reshape((ppo.num_minibatches, mb_size) + x.shape[1:]), data)
+            return lax.scan(sgd_step, carry, (mbs, keys))
+
+        (params, opt_state, _), stats = lax.scan(epoch, (params, opt_state, lr), (perms, loss_keys))
+        return params, opt_state, jax.tree.map(jnp.mean, stats)
+
+    def update(ts: TrainState):
+        key, k_roll, k_sgd, k_spare = jax.random.split(ts.key, 4)
+        env_state = ts.env_state
+        if hasattr(env, "refresh_spares"):  # batched draw of the episodes the next auto-resets start
+            env_state = env.refresh_spares(env_state, k_spare)
+        env_state, ro = collect(ts.params, env_state, k_roll)
+
+        values = networks.value(ts.params, ro.obs)
+        next_values = networks.value(ts.params, ro.next_obs)
+        advantages, returns = gae(
+            ro.reward * ppo.reward_scale, values, next_values, ro.terminated, ro.truncated, ppo.gamma, ppo.gae_lambda
+        )
+        data = PPOBatch(
+            obs=ro.obs, next_obs=ro.next_obs, action=ro.action, log_prob=ro.log_prob,
+            value=values, advantage=advantages, ret=returns,
+        )
+        data = jax.tree.map(lambda x: x.reshape((batch_size,) + x.shape[2:]), data)
+
+        lr = linear_schedule(ts.update_step, num_updates, ppo.lr, ppo.lr_final_frac)
+        params, opt_state, stats = sgd_epochs(ts.params, ts.opt_state, lr, data, k_sgd)
+
+        metrics = {f"loss/{k}": stats[k] for k in ("policy", "value", "entropy", "l_reg", "l_smth", "total")}
+        metrics.update({
+            "ppo/approx_kl": stats["approx_kl"],
+            "ppo/clip_frac": stats["clip_frac"],
+            "ppo/grad_norm": stats["grad_norm"],
+            "ppo/lr": lr,
+            "ppo/explained_variance": explained_variance(values, returns),
+            "ppo/action_std": jnp.mean(jnp.exp(networks.policy_log_std(params))),
+        })
+        metrics.update(rollout_metrics(ro))
+        new = TrainState(
+            params=params, opt_state=opt_state, env_state=env_state, key=key,
+            update_step=ts.update_step + 1, env_steps=ts.env_steps + batch_size,
+        )
+        return new, metrics
+
+    def scan_updates(ts: TrainState, n: int):
+        return lax.scan(lambda s, _: update(s), ts, None, length=n)
+
+    def chunk(states: TrainState, n_updates: int):
+        return jax.vmap(lambda s: scan_updates(s, n_updates))(states)
+
+    if max_traces is not None:
+        chunk = chex.assert_max_traces(chunk, n=max_traces)
+    train_chunk = jax.jit(chunk, static_argnums=1)
+
+    def train(key):
+        return scan_updates(init(key), num_updates)
+
+    return Trainer(
+        init=init, init_seeds=jax.jit(jax.vmap(init)), update=update, train_chunk=train_chunk, train=train,
+        num_updates=num_updates, steps_per_update=batch_size, chunk_updates=max(1, cfg.chunk_updates),
+    )
