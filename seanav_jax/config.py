@@ -199,7 +199,9 @@ class PPOConfig:
     gae_lambda: float = 0.95
     clip_eps: float = 0.2
     value_coef: float = 1.0
-    entropy_coef: float = 0.005
+    # OPEN: 0. With 0.005 the policy std grew from 0.6 to 1.5 over 60M steps on the H100 and
+    # training success stalled at 0.7 (runs/probe1); the command noise of Table 5 explores too.
+    entropy_coef: float = 0.0
     lr: float = 3e-4
     lr_final_frac: float = 0.1  # OPEN: linear decay to 10 % over the run, a stable end of training
     max_grad_norm: float = 1.0

@@ -24,6 +24,8 @@ import numpy as np
 CHECKPOINT_DIR = "checkpoints"
 FORMAT = 1
 _NAME = re.compile(r"^ckpt_(\d+)\.npz$")
+_UMASK = os.umask(0)
+os.umask(_UMASK)
 
 
 def checkpoint_dir(run_dir) -> Path:
@@ -41,6 +43,7 @@ def atomic_write_bytes(path, data: bytes) -> None:
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
     try:
+        os.fchmod(fd, 0o666 & ~_UMASK)  # mkstemp makes 0600; give the file the usual permissions
         with os.fdopen(fd, "wb") as f:
             f.write(data)
             f.flush()

@@ -15,6 +15,11 @@ actor and the env run in the scan; values of s and s' are computed after it, bat
 ``ppo.epochs`` epochs of ``ppo.num_minibatches`` shuffled minibatches, each a hand-written
 Adam step on the global-norm-clipped gradient with a linearly decaying learning rate.
 
+Env interface: ``reset(key) -> state`` with ``state.obs`` an Observation, ``step(state, action)
+-> (state, Transition)`` with its own auto-reset, ``action_size``. Optional hook: an env with
+``refresh_spares(states, key) -> states`` (batched over envs) gets it called once per update
+before the rollout, so that costly episode draws for auto-resets stay off the per-step path.
+
 Run length: ``num_updates = ceil(max(1, total_steps // (num_envs * unroll)) / chunk_updates)
 * chunk_updates``, i.e. rounded up to whole chunks so that the host loop never compiles a
 second chunk shape and ``train(key)`` runs exactly the updates the host loop runs. The
