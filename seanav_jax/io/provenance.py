@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import datetime
+import os
 import shlex
 import subprocess
 import sys
@@ -13,7 +14,12 @@ REPO = Path(__file__).resolve().parents[2]
 
 
 def git_commit() -> str:
-    """HEAD of the checkout this package runs from, with '-dirty' if tracked files changed."""
+    """HEAD of the checkout this package runs from, with '-dirty' if tracked files changed.
+
+    A copy without git history (the GPU machine gets the working tree, not the repository)
+    names its commit in SEANAV_COMMIT."""
+    if os.environ.get("SEANAV_COMMIT"):
+        return os.environ["SEANAV_COMMIT"]
     try:
         head = subprocess.run(["git", "rev-parse", "HEAD"], cwd=REPO, capture_output=True, text=True, timeout=10)
         if head.returncode != 0:
@@ -29,7 +35,6 @@ def device_name() -> str:
     """The first JAX device, e.g. 'NVIDIA H100 80GB HBM3 (gpu)' or 'cpu (2 cores)'."""
     d = jax.devices()[0]
     if d.platform == "cpu":
-        import os
         return f"cpu ({os.cpu_count()} cores)"
     return f"{d.device_kind} ({d.platform})"
 

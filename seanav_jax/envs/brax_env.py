@@ -1,0 +1,62 @@
+"""The base tier behind ``brax.envs.Env``, so Brax's wrappers and trainers accept it.
+
+The Brax ``State`` carries: ``obs`` the flattened Observation (rays history, proprio
+history, goal), ``reward``, ``done`` (termination or truncation, as float),
+``metrics`` (every reward term and env metric of the step) and ``info`` (``nav``: our
+EnvState; ``truncation``: 1.0 where the time limit ended the episode, Brax's key for
+bootstrapping). Resets are left to Brax's wrappers (``physics_step`` underneath).
+"""
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+from brax.envs.base import Env, State
+
+from seanav_jax.config import EnvConfig
+from seanav_jax.envs.base import BaseNavEnv
+from seanav_jax.envs.types import Observation
+
+
+def flatten_observation(obs: Observation) -> jax.Array:
+    """(..., H_rho*31 + H_i*12 + 2) vector of an Observation."""
+    lead = obs.goal.shape[:-1]
+    return jnp.concatenate([obs.rays.reshape(lead + (-1,)), obs.proprio.reshape(lead + (-1,)), obs.goal], axis=-1)
+
+
+class BraxNavEnv(Env):
+    """SEA-Nav's base tier as a Brax environment."""
+
+    def __init__(self, cfg: EnvConfig = EnvConfig()):
+        self.nav = BaseNavEnv(cfg)
+        s = cfg.sensor
+        self._obs_size = s.ray_history * s.n_rays + s.proprio_history * 12 + 2
+
+    def _metrics(self, terms, metrics):
+        return {**{k: jnp.asarray(v, jnp.float32) for k, v in terms.items()},
+                **{k: jnp.asarray(v, jnp.float32) for k, v in metrics.items()}}
+
+    def reset(self, rng: jax.Array) -> State:
+        nav = self.nav.reset(rng)
+        zero_tr = jax.eval_shape(self.nav.physics_step, nav, jnp.zeros(3))[1]
+        metrics = {k: jnp.zeros((), jnp.float32) for k in list(zero_tr.terms) + list(zero_tr.metrics)}
+        return State(pipeline_state=None, obs=flatten_observation(nav.obs), reward=jnp.float32(0.0),
+                     done=jnp.float32(0.0), metrics=metrics, info={"nav": nav, "truncation": jnp.float32(0.0)})
+
+    def step(self, state: State, action: jax.Array) -> State:
+        nav, tr = self.nav.physics_step(state.info["nav"], action)
+        done = (tr.terminated | tr.truncated).astype(jnp.float32)
+        info = {**state.info, "nav": nav, "truncation": tr.truncated.astype(jnp.float32)}
+        return state.replace(obs=flatten_observation(nav.obs), reward=tr.reward, done=done,
+                             metrics=self._metrics(tr.terms, tr.metrics), info=info)
+
+    @property
+    def observation_size(self) -> int:
+        return self._obs_size
+
+    @property
+    def action_size(self) -> int:
+        return 3
+
+    @property
+    def backend(self) -> str:
+        return "mjx"

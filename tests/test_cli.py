@@ -1,0 +1,63 @@
+"""The command lines: smoke runs with tiny sizes and one-line errors (exit 2) on bad input."""
+import json
+import subprocess
+import sys
+
+import pytest
+
+
+def _run(*args, timeout=600):
+    return subprocess.run([sys.executable, "-m", *args], capture_output=True, text=True, timeout=timeout)
+
+
+def _one_line_error(proc, *needles):
+    assert proc.returncode == 2, (proc.returncode, proc.stderr[-1500:])
+    lines = [l for l in proc.stderr.splitlines() if l.strip() and "warp" not in l]
+    assert len(lines) == 1, proc.stderr
+    assert "Traceback" not in proc.stderr
+    for n in needles:
+        assert n in lines[0], lines[0]
+
+
+@pytest.mark.parametrize("args, needles", [
+    (["--difficulty", "extreme"], ["extreme", "valid: easy, medium, hard"]),
+    (["--policy", "/nonexistent/p.npz"], ["does not exist"]),
+    (["--bogus"], ["unrecognized arguments: --bogus"]),
+    (["--trials", "0"], ["--trials"]),
+])
+def test_evaluate_bad_input(args, needles):
+    _one_line_error(_run("seanav_jax.experiments.evaluate", *args), *needles)
+
+
+def test_evaluate_bad_scene_file_and_policy_file(tmp_path):
+    bad = tmp_path / "bad.json"
+    bad.write_text(json.dumps({"arena": {"size": [10, 10]}, "obstacles": [{"shape": "sphere", "center": [0, 0]}]}))
+    _one_line_error(_run("seanav_jax.experiments.evaluate", "--scene", str(bad)), "obstacles[0]")
+    junk = tmp_path / "junk.npz"
+    junk.write_bytes(b"not a zip")
+    _one_line_error(_run("seanav_jax.experiments.evaluate", "--policy", str(junk)), "not a readable")
+
+
+def test_train_smoke_then_refuses_to_overwrite(tmp_path):
+    run = tmp_path / "run"
+    proc = _run("seanav_jax.experiments.train", "--preset", "tiny", "--run-dir", str(run), "--no-eval", "--quiet")
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    for name in ("config.json", "metrics.csv", "policy.npz", "policy.json", "learning_curves.png"):
+        assert (run / name).exists(), name
+    prov = json.loads((run / "policy.json").read_text())
+    assert prov["env_steps_per_seed"] > 0 and prov["seeds"] == 1
+    before = (run / "metrics.csv").read_bytes()
+    again = _run("seanav_jax.experiments.train", "--preset", "tiny", "--run-dir", str(run), "--no-eval", "--quiet")
+    _one_line_error(again, "already holds a run")
+    assert (run / "metrics.csv").read_bytes() == before
+
+
+@pytest.mark.parametrize("args, needles", [
+    (["--set", "ppo.nope=1"], ["nope", "valid:"]),
+    (["--set", "novalue"], ["field.path=value"]),
+    (["--disable", "r_nothing"], ["r_nothing", "valid: r_guide"]),
+    (["--preset", "huge"], ["invalid choice"]),
+    (["--resume", "/nonexistent/run"], ["no config.json"]),
+])
+def test_train_bad_input(args, needles, tmp_path):
+    _one_line_error(_run("seanav_jax.experiments.train", "--run-dir", str(tmp_path / "r"), *args), *needles)

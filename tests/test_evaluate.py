@@ -1,0 +1,76 @@
+"""The evaluator: outcome bookkeeping by hand, a scripted policy in a known arena, JSON shape."""
+import json
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from seanav_jax.config import PRESETS, EnvConfig, RandomizationConfig, replace
+from seanav_jax.envs.scene_file import load_scene
+from seanav_jax.envs.types import Trial
+from seanav_jax.experiments.evaluate import TrialOutcome, evaluate_policy, summarize
+from seanav_jax.io.policy import example_observation
+from seanav_jax.ppo.networks import init_policy
+
+QUIET = RandomizationConfig(obs_noise=False, cmd_noise=False, dynamics=False)
+
+
+def test_summary_rates_by_hand():
+    # seed 0: 3 of 4 succeed, 1 collides (a success); seed 1: 1 of 4 succeeds, 2 collide.
+    success = np.array([[1, 1, 1, 0], [0, 0, 1, 0]], bool)
+    collided = np.array([[1, 0, 0, 0], [1, 1, 0, 0]], bool)
+    t = np.array([[5.0, 10.0, 4.0, 20.0], [20.0, 20.0, 8.0, 20.0]])
+    path = np.array([[5.0, 5.0, 4.0, 3.0], [1.0, 1.0, 8.0, 1.0]])
+    r = summarize(TrialOutcome(success, collided, t, path))
+    assert (r["SR"], r["SR_std"], r["TR"], r["CR"], r["CR_std"]) == (50.0, 25.0, 50.0, 37.5, 12.5)
+    assert r["SR"] + r["TR"] == 100.0
+    np.testing.assert_allclose(r["avg_speed"], np.mean([1.0, 0.5, 1.0, 1.0]), atol=1e-3)
+    assert (r["trials"], r["seeds"]) == (4, 2)
+
+
+def _constant_policy(cfg, command, seeds=1):
+    """Params whose mean command is ``command`` whatever the observation."""
+    p = init_policy(jax.random.PRNGKey(0), example_observation(cfg), cfg.ppo.network)
+    last = p["actor"]["mlp"][-1]
+    p["actor"]["mlp"][-1] = {"w": jnp.zeros_like(last["w"]), "b": jnp.asarray(command, jnp.float32)}
+    return jax.tree.map(lambda x: jnp.stack([x] * seeds), p)
+
+
+def test_scripted_policy_in_a_known_arena():
+    cfg = replace(PRESETS["tiny"], env=EnvConfig(randomization=QUIET))
+    scene, _, _ = load_scene({"arena": {"size": [12.0, 4.0]}, "obstacles": []}, cfg.env.scene)
+    # trial 0: goal 6 m straight ahead -> success at about 6 s (0.5 m early, 1 m/s after the lag);
+    # trial 1: goal behind -> drives into the wall: collision and timeout.
+    start = jnp.array([[-3.0, 0.0, 0.0], [-3.0, 0.0, 0.0]])
+    goal = jnp.array([[3.0, 0.0], [-5.0, 0.0]])
+    scenes = jax.tree.map(lambda x: jnp.broadcast_to(x, (1, 2) + x.shape), scene)
+    suite = {"line": (scenes, Trial(start[None], goal[None]), {})}
+    res = evaluate_policy(_constant_policy(cfg, [1.0, 0.0, 0.0]), cfg, suite, horizon_s=10.0)["line"]
+    assert (res["SR"], res["TR"], res["CR"]) == (50.0, 50.0, 50.0)
+    # the successful trial: 5.5 m at ~1 m/s after a 0.1 s lag
+    assert 0.9 < res["avg_speed"] < 1.01
+
+
+def test_evaluate_cli_writes_the_json_shape(tmp_path):
+    import subprocess
+    import sys
+
+    from seanav_jax.io.policy import save_policy
+
+    cfg = PRESETS["tiny"]
+    policy = tmp_path / "p.npz"
+    save_policy(policy, _constant_policy(cfg, [0.5, 0.0, 0.0], seeds=2), cfg, {"note": "test"})
+    out = tmp_path / "r.json"
+    proc = subprocess.run([sys.executable, "-m", "seanav_jax.experiments.evaluate", "--difficulty", "easy,hard",
+                           "--trials", "3", "--seeds", "2", "--horizon", "1", "--policy", str(policy),
+                           "--json", str(out)], capture_output=True, text=True, timeout=600)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    res = json.loads(out.read_text())
+    assert set(res) == {"easy", "hard", "provenance"}
+    for d in ("easy", "hard"):
+        r = res[d]
+        assert {"SR", "SR_std", "CR", "CR_std", "TR", "TR_std", "avg_speed", "trials", "seeds", "scene_stats"} <= set(r)
+        assert r["trials"] == 3 and r["seeds"] == 2 and r["SR"] + r["TR"] == 100.0
+        assert set(r["scene_stats"]) == {"coverage", "obstacles"}
+    assert {"commit", "command", "device", "wall_s", "date"} <= set(res["provenance"])
+    assert res["hard"]["scene_stats"]["coverage"] > res["easy"]["scene_stats"]["coverage"]
