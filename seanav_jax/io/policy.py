@@ -48,6 +48,9 @@ def save_policy(path, params, cfg: TrainConfig, provenance: dict) -> Path:
     buf = io.BytesIO()
     np.savez(buf, **arrays)
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name + ".")
+    umask = os.umask(0)
+    os.umask(umask)
+    os.fchmod(fd, 0o666 & ~umask)  # mkstemp makes 0600; a policy file is meant to be shared
     with os.fdopen(fd, "wb") as f:
         f.write(buf.getvalue())
         f.flush()
