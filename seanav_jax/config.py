@@ -246,8 +246,10 @@ def replace(cfg, **changes):
 PRESETS = {
     # The paper's geometry: 1280 envs x 48 steps, three seeds vmapped, on one GPU.
     "paper": TrainConfig(),
-    # A CPU run that finishes in about 15 minutes on 2 cores.
-    "cpu": TrainConfig(total_steps=3_000_000, seeds=1, chunk_updates=10,
+    # A CPU run that finishes in about 15 minutes on 2 cores (3.0M steps took 16.6 min
+    # with compilation and the final evaluation, at ~3.1k steps/s). It shows the pipeline;
+    # a useful policy needs the GPU preset (success rises after ~15M steps).
+    "cpu": TrainConfig(total_steps=2_600_000, seeds=1, chunk_updates=10,
                        ppo=PPOConfig(num_envs=128, unroll=48)),
     # Seconds, for tests and smoke runs.
     "tiny": TrainConfig(total_steps=2 * 16 * 8, seeds=1, chunk_updates=1,

@@ -46,10 +46,10 @@ def test_train_smoke_then_refuses_to_overwrite(tmp_path):
         assert (run / name).exists(), name
     prov = json.loads((run / "policy.json").read_text())
     assert prov["env_steps_per_seed"] > 0 and prov["seeds"] == 1
-    before = (run / "metrics.csv").read_bytes()
+    before = {p.name: p.read_bytes() for p in run.iterdir() if p.is_file()}
     again = _run("seanav_jax.experiments.train", "--preset", "tiny", "--run-dir", str(run), "--no-eval", "--quiet")
     _one_line_error(again, "already holds a run")
-    assert (run / "metrics.csv").read_bytes() == before
+    assert {p.name: p.read_bytes() for p in run.iterdir() if p.is_file()} == before
 
 
 @pytest.mark.parametrize("args, needles", [
@@ -61,3 +61,20 @@ def test_train_smoke_then_refuses_to_overwrite(tmp_path):
 ])
 def test_train_bad_input(args, needles, tmp_path):
     _one_line_error(_run("seanav_jax.experiments.train", "--run-dir", str(tmp_path / "r"), *args), *needles)
+
+
+def test_ablate_rejects_unknown_names():
+    _one_line_error(_run("seanav_jax.experiments.ablate", "--disable", "r_stuck", "bogus"),
+                    "bogus", "valid: r_guide, r_clear, r_stuck, goal_dwell")
+
+
+def test_ablate_trains_evaluates_and_writes_results(tmp_path):
+    proc = subprocess.run([sys.executable, "-m", "seanav_jax.experiments.ablate", "--disable", "r_stuck", "l_smth",
+                           "--preset", "tiny", "--seeds", "1", "--trials", "2", "--out", str(tmp_path / "res")],
+                          capture_output=True, text=True, timeout=900, cwd=tmp_path)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    res = json.loads((tmp_path / "res" / "r_stuck+l_smth.json").read_text())
+    assert {"easy", "medium", "hard", "provenance"} <= set(res)
+    cfg = json.loads((tmp_path / "runs" / "ablate_r_stuck+l_smth" / "config.json").read_text())
+    assert cfg["env"]["reward"]["stuck"] == 0.0 and cfg["ppo"]["action_loss"]["smth_coef"] == 0.0
+    assert cfg["env"]["reward"]["guide"] == 2.0

@@ -98,7 +98,7 @@ def finish_run(run_dir: Path, cfg: TrainConfig, state, eval_trials: int | None, 
     wall = _wall(run_dir)
     env_steps = int(np.asarray(state.env_steps)[0])
     prov = {
-        "commit": git_commit(), "command": " ".join(wall["sessions"][0]["command"].split()) if wall["sessions"] else "",
+        "commit": git_commit(), "command": wall["sessions"][0]["command"] if wall["sessions"] else "",
         "commands": [s["command"] for s in wall["sessions"]], "seeds": cfg.seeds, "master_seed": seed,
         "device": device_name(), "train_wall_s": round(wall["train_wall_s"], 1),
         "env_steps_per_seed": env_steps, "updates": int(np.asarray(state.update_step)[0]),
@@ -146,17 +146,19 @@ def main(argv=None) -> int:
     trainer = make_train(cfg, env)
     t0 = time.time()
     wall = _wall(run_dir) if args.resume else {"train_wall_s": 0.0, "sessions": []}
+    record = True  # False when the run directory was refused: nothing is written there
     try:
         deadline = None if args.minutes is None else t0 + 60.0 * args.minutes
         state = run_training(cfg, env, run_dir, resume=bool(args.resume), overwrite=args.overwrite,
                              progress=not args.quiet, seed=args.seed, deadline=deadline, trainer=trainer)
     except (FileExistsError, ValueError) as e:
+        record = False
         fail(str(e))
     except KeyboardInterrupt:
         print("interrupted; the last completed chunk's checkpoint is kept; continue with --resume", run_dir)
         return 130
     finally:
-        if run_dir.exists():
+        if record and run_dir.exists():
             wall["train_wall_s"] += time.time() - t0
             wall["sessions"].append({"command": " ".join(sys.argv), "wall_s": round(time.time() - t0, 1),
                                      "device": device_name(), "commit": git_commit()})
