@@ -109,7 +109,6 @@ class BaseNavEnv:
         exp_c, exp_r = body_circles(cfg, expanded=True)
         self._phys_circles = (jnp.asarray(phys_c), jnp.asarray(phys_r))
         self._exp_circles = (jnp.asarray(exp_c), jnp.asarray(exp_r))
-        self._train_circles = self._exp_circles if cfg.body.expansion else self._phys_circles
         safe = ActionLossConfig()
         self._safe_low, self._safe_high = jnp.asarray(safe.a_min), jnp.asarray(safe.a_max)
 
@@ -129,7 +128,7 @@ class BaseNavEnv:
         start = jnp.asarray(trial.start, jnp.float32)
         data = self._data0.replace(qpos=start, qvel=jnp.zeros(3))
         dynamics = randomization.sample_dynamics(k_dyn, cfg.randomization, cfg.servo, cfg.body)
-        dist = self._rays(start, scene.obstacles)
+        dist, _ = self._rays(start, scene.obstacles)
         ray_frame = sensors.log_rays(dist + randomization.ray_noise(k_ray, cfg.sensor.n_rays, cfg.randomization), cfg.sensor)
         prev_action = jnp.zeros(3)
         frame = self._proprio(k_prop, prev_action, jnp.zeros(2), jnp.float32(0.0))
@@ -157,11 +156,12 @@ class BaseNavEnv:
         return states._replace(spare_scene=scenes, spare_trial=trials)
 
     # ------------------------------------------------------------------ pieces
-    def _rays(self, pose: jax.Array, obstacles: Obstacles) -> jax.Array:
-        """True ray distances (m), (31,), from the trunk centre at pose (x, y, yaw)."""
+    def _rays(self, pose: jax.Array, obstacles: Obstacles) -> tuple[jax.Array, jax.Array]:
+        """True ray distances (m), (31,), from the trunk centre at pose (x, y, yaw), and the
+        rays' world directions (31, 2)."""
         s = self.cfg.sensor
         dirs = geometry.ray_directions(pose[2], s.n_rays, s.fov)
-        return geometry.ray_distances(pose[:2], dirs, obstacles, s.ray_max)
+        return geometry.ray_distances(pose[:2], dirs, obstacles, s.ray_max), dirs
 
     def _proprio(self, key, prev_action, vel_body_xy, yaw_rate) -> jax.Array:
         """Noisy 12-d proprio frame; zeros when the proprio input is ablated."""
@@ -247,9 +247,10 @@ class BaseNavEnv:
         pos, yaw = qpos[:2], qpos[2]
         v_body = sensors.world_to_body(qvel[:2], yaw)
         yaw_rate = qvel[2]
-        dist = self._rays(qpos, scene.obstacles)
-        collision = self._collides(qpos, scene.obstacles, self._train_circles)
+        dist, dirs = self._rays(qpos, scene.obstacles)
         collision_expanded = self._collides(qpos, scene.obstacles, self._exp_circles)
+        collision = (collision_expanded if cfg.body.expansion
+                     else self._collides(qpos, scene.obstacles, self._phys_circles))
 
         to_goal = state.goal - pos
         goal_dist = jnp.linalg.norm(to_goal)
@@ -265,7 +266,6 @@ class BaseNavEnv:
         max_disp = jnp.max(jnp.linalg.norm(pos_hist - pos, axis=-1))
         stuck = max_disp < rc.d_stuck
 
-        dirs = geometry.ray_directions(yaw, cfg.sensor.n_rays, cfg.sensor.fov)
         inputs = RewardInputs(
             vx=v_body[0], vz=jnp.float32(0.0), forward_xy=jnp.stack([jnp.cos(yaw), jnp.sin(yaw)]),
             clear_dir_xy=dirs[jnp.argmax(dist)], goal_dir_xy=to_goal, goal_dist=goal_dist,
