@@ -198,6 +198,10 @@ class PPOConfig:
     gamma: float = 0.99
     gae_lambda: float = 0.95
     clip_eps: float = 0.2
+    # rsl_rl clips the value loss around V_old by clip_eps too. Our returns are tens in size
+    # (collision weight 300), so this clip may slow the critic: the first thing to try
+    # against the quality gap (with reward_scale).
+    clip_value: bool = True
     value_coef: float = 1.0
     # OPEN: 0. With 0.005 the policy std grew from 0.6 to 1.5 over 60M steps on the H100 and
     # training success stalled at 0.7 (runs/probe1); the command noise of Table 5 explores too.

@@ -18,7 +18,8 @@ SMALL = NetworkConfig(hidden=(16, 8), encoder_hidden=(8,), latent=4)
 
 def jit_loss(cfg, clip_value=True):
     """ppo_loss compiled for one config (tests compile once instead of dispatching op by op)."""
-    return jax.jit(lambda p, b, k: ppo_loss(p, b, k, cfg, clip_value=clip_value))
+    cfg = dataclasses.replace(cfg, clip_value=clip_value)
+    return jax.jit(lambda p, b, k: ppo_loss(p, b, k, cfg))
 
 
 # ----------------------------------------------------------------------------- Eq. 3

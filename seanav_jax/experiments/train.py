@@ -124,7 +124,7 @@ def finish_run(run_dir: Path, cfg: TrainConfig, state, eval_trials: int | None, 
 
 def main(argv=None) -> int:
     args = build_parser().parse_args(argv)
-    from seanav_jax.ppo.loop import run_training
+    from seanav_jax.ppo.loop import DivergenceError, run_training
     from seanav_jax.ppo.train import make_train, num_updates_of
 
     if args.resume:
@@ -154,6 +154,9 @@ def main(argv=None) -> int:
     except (FileExistsError, ValueError) as e:
         record = False
         fail(str(e))
+    except DivergenceError as e:
+        sys.stderr.write(f"train: error: {e}\n")
+        return 1
     except KeyboardInterrupt:
         print("interrupted; the last completed chunk's checkpoint is kept; continue with --resume", run_dir)
         return 130

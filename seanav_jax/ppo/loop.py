@@ -86,6 +86,23 @@ def _summary(metrics: dict) -> dict:
     return out
 
 
+class DivergenceError(RuntimeError):
+    """Training produced NaN or Inf; the message names the quantity, update and seed."""
+
+
+def _check_finite(metrics: dict, first_update: int, run_dir: Path) -> None:
+    """Stop before logging or checkpointing a chunk in which an update went non-finite."""
+    bad = np.asarray(metrics.get("ppo/nonfinite", 0.0)) > 0
+    if not np.any(bad):
+        return
+    seed, i = map(int, np.argwhere(bad)[0])
+    what = [k for k in ("loss/total", "ppo/grad_norm") if not np.isfinite(np.asarray(metrics[k])[seed, i])]
+    last = latest_checkpoint(run_dir)
+    raise DivergenceError(
+        f"non-finite {' and '.join(what) or 'parameters'} at update {first_update + i + 1} (seed {seed}); "
+        f"nothing of this chunk was saved; last good checkpoint: {last if last else 'none'}")
+
+
 def run_training(
     cfg: TrainConfig,
     env,
@@ -156,6 +173,7 @@ def run_training(
             state, metrics = trainer.train_chunk(state, chunk)
             metrics = jax.device_get(metrics)  # waits for the chunk
             dt = time.perf_counter() - t0
+            _check_finite(metrics, update, run_dir)
             logger.log(_chunk_rows(metrics, update, trainer.steps_per_update, time.time()))
             logger.flush()
             update += chunk

@@ -85,14 +85,14 @@ def lipschitz_smoothness(params, obs: Observation, next_obs: Observation, key, l
     return _smoothness(params, mean, val, obs, next_obs, key, lambda_pi, lambda_v)
 
 
-def ppo_loss(params, batch: PPOBatch, key, ppo_cfg: PPOConfig, *, clip_value: bool = True):
+def ppo_loss(params, batch: PPOBatch, key, ppo_cfg: PPOConfig):
     """Total loss and its pieces for one minibatch.
 
     total = policy + value_coef * value - entropy_coef * entropy
             + reg_coef * l_reg + smth_coef * l_smth
     policy: clipped surrogate on advantages normalised over the minibatch;
-    value: MSE to the GAE returns, clipped around V_old by clip_eps when ``clip_value``
-    (rsl_rl's default; the config has no field for it);
+    value: MSE to the GAE returns, clipped around V_old by clip_eps when ``ppo_cfg.clip_value``
+    (rsl_rl's default);
     l_reg: mean Eq. 3 of the policy mean; l_smth: Eq. 4.
     A zero reg_coef / smth_coef drops the term from the total (it is still computed without
     gradient and reported, so ablations log how large it grows).
@@ -115,7 +115,7 @@ def ppo_loss(params, batch: PPOBatch, key, ppo_cfg: PPOConfig, *, clip_value: bo
 
     val = networks.value(params, batch.obs)
     v_err = jnp.square(val - batch.ret)
-    if clip_value:
+    if ppo_cfg.clip_value:
         v_clipped = batch.value + jnp.clip(val - batch.value, -eps, eps)
         v_err = jnp.maximum(v_err, jnp.square(v_clipped - batch.ret))
     value_loss = jnp.mean(v_err)

@@ -29,6 +29,7 @@ Metrics of one update (scalars per seed):
   loss/{policy,value,entropy,l_reg,l_smth,total}   means over epochs x minibatches
   ppo/{approx_kl,clip_frac,grad_norm}               means over epochs x minibatches (grad norm before clipping)
   ppo/{lr,explained_variance,action_std}            lr of this update; 1 - Var(R - V)/Var(R) of the rollout
+  ppo/nonfinite                                     1 if the loss, gradient norm or any parameter is not finite
   reward/mean                                       mean reward per env step (unscaled)
   reward/<term>                                     mean of every ``transition.terms`` entry
   env/<key>                                         ``transition.metrics``: keys starting with
@@ -130,10 +131,9 @@ def rollout_metrics(ro: Rollout) -> dict:
     return out
 
 
-def make_train(cfg: TrainConfig, env, *, clip_value: bool = True, max_traces: int | None = None) -> Trainer:
+def make_train(cfg: TrainConfig, env, *, max_traces: int | None = None) -> Trainer:
     """Build the training program for ``cfg`` and ``env``.
 
-    clip_value: clip the value loss around V_old (rsl_rl default; not in PPOConfig).
     max_traces: if set, ``train_chunk``'s body is wrapped in ``chex.assert_max_traces`` (a guard
     for tests and debugging: tracing it more often raises).
     """
@@ -183,7 +183,7 @@ def make_train(cfg: TrainConfig, env, *, clip_value: bool = True, max_traces: in
         """One minibatch: carry (params, opt_state), xs (minibatch, key), lr closed over."""
         params, opt_state, lr = carry
         mb, key = xs
-        (_, pieces), grads = jax.value_and_grad(ppo_loss, has_aux=True)(params, mb, key, ppo, clip_value=clip_value)
+        (_, pieces), grads = jax.value_and_grad(ppo_loss, has_aux=True)(params, mb, key, ppo)
         grads, gnorm = clip_by_global_norm(grads, ppo.max_grad_norm)
         params, opt_state = adam_update(grads, opt_state, params, lr, ppo.adam_b1, ppo.adam_b2, ppo.adam_eps)
         return (params, opt_state, lr), dict(pieces, grad_norm=gnorm)
@@ -238,6 +238,11 @@ def make_train(cfg: TrainConfig, env, *, clip_value: bool = True, max_traces: in
             "ppo/action_std": jnp.mean(jnp.exp(networks.policy_log_std(params))),
         })
         metrics.update(rollout_metrics(ro))
+        # 1.0 when this update produced a non-finite loss, gradient, or parameter (the host
+        # loop stops on it and keeps the last good checkpoint).
+        finite_params = jnp.all(jnp.stack([jnp.all(jnp.isfinite(x)) for x in jax.tree.leaves(params)]))
+        metrics["ppo/nonfinite"] = 1.0 - (finite_params & jnp.isfinite(stats["total"])
+                                          & jnp.isfinite(stats["grad_norm"])).astype(jnp.float32)
         new = TrainState(
             params=params, opt_state=opt_state, env_state=env_state, key=key,
             update_step=ts.update_step + 1, env_steps=ts.env_steps + batch_size,
