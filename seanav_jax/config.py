@@ -228,22 +228,53 @@ class TrainConfig:
     ppo: PPOConfig = field(default_factory=PPOConfig)
 
 
+def _checked(cfg, name: str, value):
+    """``value`` for field ``name`` of ``cfg`` if it has the field's type (ints widen to
+    floats, lists become tuples); else a one-line ValueError."""
+    current = getattr(cfg, name)
+    where = f"{type(cfg).__name__}.{name}"
+    if dataclasses.is_dataclass(current):
+        if isinstance(value, type(current)):
+            return value
+        raise ValueError(f"{where} is a group of fields; set one of them: {', '.join(f.name for f in dataclasses.fields(current))}")
+    if isinstance(current, bool):
+        ok = isinstance(value, bool)
+    elif isinstance(current, int):
+        ok = isinstance(value, int) and not isinstance(value, bool)
+    elif isinstance(current, float):
+        ok = isinstance(value, (int, float)) and not isinstance(value, bool)
+        value = float(value) if ok else value
+    elif isinstance(current, tuple):
+        ok = isinstance(value, (list, tuple)) and len(value) == len(current)
+        value = tuple(tuple(v) if isinstance(v, list) else v for v in value) if ok else value
+    else:
+        ok = isinstance(value, type(current))
+    if not ok:
+        raise ValueError(f"{where} must be {type(current).__name__} like {current!r} (got {value!r})")
+    return value
+
+
 def replace(cfg, **changes):
-    """``dataclasses.replace`` that also takes dotted paths: replace(cfg, **{'env.dt': 0.01})."""
+    """``dataclasses.replace`` that also takes dotted paths: replace(cfg, **{'env.dt': 0.01}).
+
+    Unknown fields and values of the wrong type raise a one-line ValueError naming the
+    field and what is valid.
+    """
+    names = {f.name for f in dataclasses.fields(cfg)}
     nested: dict[str, dict] = {}
     flat = {}
     for k, v in changes.items():
         head, _, rest = k.partition(".")
+        if head not in names:
+            raise ValueError(f"unknown field {head!r} of {type(cfg).__name__}; valid: {', '.join(sorted(names))}")
         if rest:
+            if not dataclasses.is_dataclass(getattr(cfg, head)):
+                raise ValueError(f"{type(cfg).__name__}.{head} has no fields (got {k!r})")
             nested.setdefault(head, {})[rest] = v
         else:
-            flat[k] = v
+            flat[k] = _checked(cfg, k, v)
     for head, sub in nested.items():
         flat[head] = replace(getattr(cfg, head), **sub)
-    names = {f.name for f in dataclasses.fields(cfg)}
-    bad = sorted(set(flat) - names)
-    if bad:
-        raise ValueError(f"unknown field {bad[0]!r} of {type(cfg).__name__}; valid: {', '.join(sorted(names))}")
     return dataclasses.replace(cfg, **flat)
 
 

@@ -55,6 +55,8 @@ def test_train_smoke_then_refuses_to_overwrite(tmp_path):
 @pytest.mark.parametrize("args, needles", [
     (["--set", "ppo.nope=1"], ["nope", "valid:"]),
     (["--set", "novalue"], ["field.path=value"]),
+    (["--set", "ppo.num_envs=lots"], ["PPOConfig.num_envs must be int"]),
+    (["--set", "env.nope.x=1"], ["unknown field 'nope' of EnvConfig"]),
     (["--disable", "r_nothing"], ["r_nothing", "valid: r_guide"]),
     (["--preset", "huge"], ["invalid choice"]),
     (["--resume", "/nonexistent/run"], ["no config.json"]),
