@@ -9,8 +9,6 @@ from __future__ import annotations
 import dataclasses
 import io
 import json
-import os
-import tempfile
 from pathlib import Path
 
 import jax
@@ -19,6 +17,7 @@ import numpy as np
 
 from seanav_jax.config import TrainConfig, from_dict
 from seanav_jax.envs.types import Observation
+from seanav_jax.io.checkpoint import atomic_write_bytes
 
 SHIPPED_POLICY = Path(__file__).resolve().parent.parent / "policies" / "seanav_base.npz"
 
@@ -41,21 +40,12 @@ def example_observation(cfg: TrainConfig) -> Observation:
 def save_policy(path, params, cfg: TrainConfig, provenance: dict) -> Path:
     """Write seed-stacked ``params`` (leaves (S, ...)) with their config, atomically."""
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
     arrays = {_key(p): np.asarray(x) for p, x in jax.tree_util.tree_flatten_with_path(params)[0]}
     meta = {"config": dataclasses.asdict(cfg), "provenance": provenance}
     arrays["__meta__"] = np.frombuffer(json.dumps(meta).encode(), dtype=np.uint8)
     buf = io.BytesIO()
     np.savez(buf, **arrays)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name + ".")
-    umask = os.umask(0)
-    os.umask(umask)
-    os.fchmod(fd, 0o666 & ~umask)  # mkstemp makes 0600; a policy file is meant to be shared
-    with os.fdopen(fd, "wb") as f:
-        f.write(buf.getvalue())
-        f.flush()
-        os.fsync(f.fileno())
-    os.replace(tmp, path)
+    atomic_write_bytes(path, buf.getvalue())
     return path
 
 
