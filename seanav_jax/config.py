@@ -204,7 +204,8 @@ class PPOConfig:
     clip_value: bool = True
     value_coef: float = 1.0
     # OPEN: 0. With 0.005 the policy std grew from 0.6 to 1.5 over 60M steps on the H100 and
-    # training success stalled at 0.7 (runs/probe1); the command noise of Table 5 explores too.
+    # training success stalled at 0.7 (results/tuning/entropy_0005_probe.json); the command
+    # noise of Table 5 explores too.
     entropy_coef: float = 0.0
     lr: float = 3e-4
     lr_final_frac: float = 0.1  # OPEN: linear decay to 10 % over the run, a stable end of training
