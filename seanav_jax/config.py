@@ -11,6 +11,7 @@ import math
 from dataclasses import dataclass, field
 
 TERMINATIONS = ("goal_dwell", "immediate", "fixed_timeout")
+LR_SCHEDULES = ("linear", "adaptive")
 
 
 @dataclass(frozen=True)
@@ -207,8 +208,15 @@ class PPOConfig:
     # training success stalled at 0.7 (results/tuning/entropy_0005_probe.json); the command
     # noise of Table 5 explores too.
     entropy_coef: float = 0.0
-    lr: float = 3e-4
+    lr: float = 3e-4  # the starting learning rate of either schedule
+    # OPEN: "linear" decays lr to lr_final_frac * lr over the run; "adaptive" is rsl_rl's
+    # KL rule (adam.kl_adaptive_lr, applied before every minibatch step): lr / 1.5 when the
+    # policy moved more than 2 desired_kl, x 1.5 below desired_kl / 2, within [lr_min, lr_max].
+    lr_schedule: str = "linear"
     lr_final_frac: float = 0.1  # OPEN: linear decay to 10 % over the run, a stable end of training
+    desired_kl: float = 0.01  # rsl_rl / legged_gym default
+    lr_min: float = 1e-5
+    lr_max: float = 1e-2
     max_grad_norm: float = 1.0
     adam_b1: float = 0.9
     adam_b2: float = 0.999
@@ -216,6 +224,10 @@ class PPOConfig:
     reward_scale: float = 1.0
     action_loss: ActionLossConfig = field(default_factory=ActionLossConfig)
     network: NetworkConfig = field(default_factory=NetworkConfig)
+
+    def __post_init__(self):
+        if self.lr_schedule not in LR_SCHEDULES:
+            raise ValueError(f"lr_schedule={self.lr_schedule!r}; valid: {', '.join(LR_SCHEDULES)}")
 
 
 @dataclass(frozen=True)

@@ -1,9 +1,9 @@
-"""Hand-written Adam against the textbook update, global-norm clipping, the LR schedule."""
+"""Hand-written Adam against the textbook update, global-norm clipping, the LR schedules."""
 import jax
 import jax.numpy as jnp
 import numpy as np
 
-from seanav_jax.ppo.adam import adam_init, adam_update, clip_by_global_norm, linear_schedule
+from seanav_jax.ppo.adam import adam_init, adam_update, clip_by_global_norm, kl_adaptive_lr, linear_schedule
 
 
 def test_adam_three_steps_match_textbook():
@@ -51,3 +51,16 @@ def test_linear_schedule():
     np.testing.assert_allclose(linear_schedule(50, 100, 3e-4, 0.1), 3e-4 * 0.55, rtol=1e-6)
     np.testing.assert_allclose(linear_schedule(100, 100, 3e-4, 0.1), 3e-5, rtol=1e-6)
     np.testing.assert_allclose(linear_schedule(250, 100, 3e-4, 0.1), 3e-5, rtol=1e-6)
+
+
+def test_kl_adaptive_lr_rule():
+    """rsl_rl's rule with desired_kl 0.01: down by 1.5 above 0.02, up by 1.5 in (0, 0.005)."""
+    def f(lr, kl):
+        return float(kl_adaptive_lr(lr, kl, 0.01, 1e-5, 1e-2))
+    np.testing.assert_allclose(f(3e-4, 0.03), 2e-4, rtol=1e-6)
+    np.testing.assert_allclose(f(3e-4, 0.001), 4.5e-4, rtol=1e-6)
+    np.testing.assert_allclose(f(3e-4, 0.01), 3e-4, rtol=1e-6)  # inside the band: kept
+    np.testing.assert_allclose(f(3e-4, 0.02), 3e-4, rtol=1e-6)  # boundary: kept
+    np.testing.assert_allclose(f(3e-4, 0.0), 3e-4, rtol=1e-6)  # the policy has not moved yet
+    np.testing.assert_allclose(f(9e-3, 1e-4), 1e-2, rtol=1e-6)  # clipped at lr_max
+    np.testing.assert_allclose(f(1.2e-5, 1.0), 1e-5, rtol=1e-6)  # clipped at lr_min

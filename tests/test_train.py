@@ -13,7 +13,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from seanav_jax.config import NetworkConfig, PPOConfig, TrainConfig
+from seanav_jax.config import NetworkConfig, PPOConfig, TrainConfig, replace
 from seanav_jax.envs.trivial import PointGoalEnv
 from seanav_jax.envs.types import Observation
 from seanav_jax.io.checkpoint import (latest_checkpoint, list_checkpoints, load_checkpoint, save_checkpoint,
@@ -99,6 +99,27 @@ def test_learns_trivial_env(full_run):
         assert k in names, k
     assert json.loads((run_dir / "config.json").read_text())["ppo"]["num_envs"] == 32
     assert any((run_dir / "tb").rglob("events.out.tfevents.*"))
+
+
+def test_adaptive_schedule_learns_and_moves_lr():
+    """The KL-adaptive schedule: the lr carried in the state is the one reported, it moves
+    away from its start within its bounds, and the trivial env is still learned."""
+    cfg = replace(CFG, **{"ppo.lr_schedule": "adaptive", "ppo.lr": 3e-4, "ppo.lr_max": 3e-3})
+    tr = make_train(cfg, ENV)
+    state, metrics = jax.jit(tr.train)(jax.random.PRNGKey(1))
+    lrs = np.asarray(metrics["ppo/lr"])
+    assert lrs.shape == (tr.num_updates,)
+    np.testing.assert_allclose(lrs[-1], state.lr, rtol=1e-6)
+    assert np.all((lrs >= cfg.ppo.lr_min * (1 - 1e-6)) & (lrs <= cfg.ppo.lr_max * (1 + 1e-6)))
+    assert np.ptp(lrs) > 1e-4  # the rule acted (a constant lr would be a schedule that does nothing)
+    done = np.asarray(metrics["env/episodes"])[-5:]
+    succ = np.asarray(metrics["env/episode_success"])[-5:]
+    assert np.sum(succ * done) / max(np.sum(done), 1) > 0.9
+
+
+def test_unknown_lr_schedule_is_a_one_line_error():
+    with pytest.raises(ValueError, match="lr_schedule='cosine'; valid: linear, adaptive"):
+        replace(CFG, **{"ppo.lr_schedule": "cosine"})
 
 
 # ----------------------------------------------------------------------------- seeds

@@ -1,5 +1,6 @@
 """Hand-written Adam (Kingma & Ba 2015, eps outside the square root as in optax),
-global-norm gradient clipping and a linear learning-rate schedule. Pytrees in, pytrees out."""
+global-norm gradient clipping, a linear learning-rate schedule and a KL-adaptive one.
+Pytrees in, pytrees out."""
 from __future__ import annotations
 
 from typing import Any, NamedTuple
@@ -59,3 +60,15 @@ def linear_schedule(step, total, lr: float, final_frac: float):
     """lr * (1 - (1 - final_frac) * min(step / total, 1)): lr at step 0, lr * final_frac at step >= total."""
     frac = jnp.minimum(jnp.asarray(step, jnp.float32) / jnp.maximum(total, 1), 1.0)
     return lr * (1.0 - (1.0 - final_frac) * frac)
+
+
+def kl_adaptive_lr(lr, kl, desired_kl: float, lr_min: float, lr_max: float, factor: float = 1.5):
+    """The learning rate after a step whose policy moved by ``kl`` (rsl_rl's adaptive rule).
+
+    lr / factor if kl > 2 desired_kl; lr * factor if 0 < kl < desired_kl / 2; else lr;
+    the result clipped to [lr_min, lr_max]. kl == 0 (the first minibatch of an update,
+    where the policy has not moved yet) leaves lr unchanged.
+    """
+    lr = jnp.asarray(lr, jnp.float32)
+    lr = jnp.where(kl > 2.0 * desired_kl, lr / factor, jnp.where((kl > 0.0) & (kl < 0.5 * desired_kl), lr * factor, lr))
+    return jnp.clip(lr, lr_min, lr_max)

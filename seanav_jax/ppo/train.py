@@ -13,7 +13,8 @@
 One update: ``lax.scan`` over ``ppo.unroll`` steps of ``ppo.num_envs`` vmapped envs (only the
 actor and the env run in the scan; values of s and s' are computed after it, batched), GAE,
 ``ppo.epochs`` epochs of ``ppo.num_minibatches`` shuffled minibatches, each a hand-written
-Adam step on the global-norm-clipped gradient with a linearly decaying learning rate.
+Adam step on the global-norm-clipped gradient with a linearly decaying or KL-adaptive
+learning rate (``ppo.lr_schedule``).
 
 Env interface: ``reset(key) -> state`` with ``state.obs`` an Observation, ``step(state, action)
 -> (state, Transition)`` with its own auto-reset, ``action_size``. Optional hook: an env with
@@ -28,7 +29,7 @@ learning-rate schedule spans ``num_updates``.
 Metrics of one update (scalars per seed):
   loss/{policy,value,entropy,l_reg,l_smth,total}   means over epochs x minibatches
   ppo/{approx_kl,clip_frac,grad_norm}               means over epochs x minibatches (grad norm before clipping)
-  ppo/{lr,explained_variance,action_std}            lr of this update; 1 - Var(R - V)/Var(R) of the rollout
+  ppo/{lr,explained_variance,action_std}            lr at the end of this update; 1 - Var(R - V)/Var(R) of the rollout
   ppo/nonfinite                                     1 if the loss, gradient norm or any parameter is not finite
   reward/mean                                       mean reward per env step (unscaled)
   reward/<term>                                     mean of every ``transition.terms`` entry
@@ -51,7 +52,7 @@ from jax import lax
 from seanav_jax.config import TrainConfig
 from seanav_jax.envs.types import Observation
 from seanav_jax.ppo import networks
-from seanav_jax.ppo.adam import AdamState, adam_init, adam_update, clip_by_global_norm, linear_schedule
+from seanav_jax.ppo.adam import AdamState, adam_init, adam_update, clip_by_global_norm, kl_adaptive_lr, linear_schedule
 from seanav_jax.ppo.gae import gae
 from seanav_jax.ppo.losses import PPOBatch, ppo_loss
 
@@ -63,7 +64,8 @@ class TrainState(NamedTuple):
 
     params: actor/critic params (networks.init_policy); opt_state: AdamState;
     env_state: batched env state, leading dim num_envs; key: PRNG key;
-    update_step: () int32 updates done; env_steps: () int32 env steps done (this seed).
+    update_step: () int32 updates done; env_steps: () int32 env steps done (this seed);
+    lr: () float32, the adaptive schedule's learning rate (unused by the linear one).
     """
 
     params: dict
@@ -72,6 +74,7 @@ class TrainState(NamedTuple):
     key: jax.Array
     update_step: jax.Array
     env_steps: jax.Array
+    lr: jax.Array
 
 
 class Rollout(NamedTuple):
@@ -159,6 +162,7 @@ def make_train(cfg: TrainConfig, env, *, max_traces: int | None = None) -> Train
             key=k_state,
             update_step=jnp.zeros((), jnp.int32),
             env_steps=jnp.zeros((), jnp.int32),
+            lr=jnp.asarray(ppo.lr, jnp.float32),
         )
 
     def collect(params, env_state, key):
@@ -179,11 +183,19 @@ def make_train(cfg: TrainConfig, env, *, max_traces: int | None = None) -> Train
 
         return lax.scan(env_step, env_state, noise)
 
+    adaptive = ppo.lr_schedule == "adaptive"
+
     def sgd_step(carry, xs):
-        """One minibatch: carry (params, opt_state), xs (minibatch, key), lr closed over."""
+        """One minibatch: carry (params, opt_state, lr), xs (minibatch, key).
+
+        The adaptive schedule sets lr from the KL between the rollout's policy and the
+        current one (measured by the loss, before this step), as rsl_rl does.
+        """
         params, opt_state, lr = carry
         mb, key = xs
         (_, pieces), grads = jax.value_and_grad(ppo_loss, has_aux=True)(params, mb, key, ppo)
+        if adaptive:
+            lr = kl_adaptive_lr(lr, pieces["approx_kl"], ppo.desired_kl, ppo.lr_min, ppo.lr_max)
         grads, gnorm = clip_by_global_norm(grads, ppo.max_grad_norm)
         params, opt_state = adam_update(grads, opt_state, params, lr, ppo.adam_b1, ppo.adam_b2, ppo.adam_eps)
         return (params, opt_state, lr), dict(pieces, grad_norm=gnorm)
@@ -204,8 +216,8 @@ def make_train(cfg: TrainConfig, env, *, max_traces: int | None = None) -> Train
             mbs = jax.tree.map(lambda x: x[perm].reshape((ppo.num_minibatches, mb_size) + x.shape[1:]), data)
             return lax.scan(sgd_step, carry, (mbs, keys))
 
-        (params, opt_state, _), stats = lax.scan(epoch, (params, opt_state, lr), (perms, loss_keys))
-        return params, opt_state, jax.tree.map(jnp.mean, stats)
+        (params, opt_state, lr), stats = lax.scan(epoch, (params, opt_state, lr), (perms, loss_keys))
+        return params, opt_state, lr, jax.tree.map(jnp.mean, stats)
 
     def update(ts: TrainState):
         key, k_roll, k_sgd, k_spare = jax.random.split(ts.key, 4)
@@ -225,8 +237,8 @@ def make_train(cfg: TrainConfig, env, *, max_traces: int | None = None) -> Train
         )
         data = jax.tree.map(lambda x: x.reshape((batch_size,) + x.shape[2:]), data)
 
-        lr = linear_schedule(ts.update_step, num_updates, ppo.lr, ppo.lr_final_frac)
-        params, opt_state, stats = sgd_epochs(ts.params, ts.opt_state, lr, data, k_sgd)
+        lr = ts.lr if adaptive else linear_schedule(ts.update_step, num_updates, ppo.lr, ppo.lr_final_frac)
+        params, opt_state, lr, stats = sgd_epochs(ts.params, ts.opt_state, lr, data, k_sgd)
 
         metrics = {f"loss/{k}": stats[k] for k in ("policy", "value", "entropy", "l_reg", "l_smth", "total")}
         metrics.update({
@@ -246,6 +258,7 @@ def make_train(cfg: TrainConfig, env, *, max_traces: int | None = None) -> Train
         new = TrainState(
             params=params, opt_state=opt_state, env_state=env_state, key=key,
             update_step=ts.update_step + 1, env_steps=ts.env_steps + batch_size,
+            lr=jnp.asarray(lr, jnp.float32),
         )
         return new, metrics
 
