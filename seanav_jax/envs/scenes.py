@@ -16,7 +16,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from seanav_jax.config import SceneConfig
-from seanav_jax.envs import geometry
+from seanav_jax.envs import flood, geometry
 from seanav_jax.envs.occupancy import obstacle_sdf_window, grid_info, sample_reachable_trials, sdf_grid
 from seanav_jax.envs.types import PARK_XY, Obstacles, Scene, Trial, empty_obstacles
 
@@ -114,10 +114,13 @@ def training_room(key: jax.Array, scene_cfg: SceneConfig = SceneConfig(), *, n_c
     rooms whose target the default mix could not reach) and pillars (radius
     ``pillar_radius`` m) are drawn, and the leading ones whose cumulative area (traps
     included) stays <= the target are switched on; they may overlap. Obstacles stay
-    inside the room. The largest dense rooms can run out of slots (K = 64 gives ~23 m^2). Start (x, y, yaw) and goal are the first of ``n_candidates`` uniform
-    points with scene sdf >= ``start_clearance`` (and, for the goal, >= ``min_goal_distance``
-    from the start); without such a point, the one of largest clearance (the goal
-    preferring points far enough from the start).
+    inside the room. The largest dense rooms can run out of slots (K = 64 gives ~23 m^2).
+    With ``goal_reachable`` the start (x, y, yaw) is a uniform cell centre of the largest
+    free component for a disc of ``reach_radius`` m (``flood.free_space_grid``) with scene
+    sdf >= ``start_clearance``, and the goal one of the same component also >=
+    ``min_goal_distance`` from the start. Otherwise, or where there is no such cell, they are
+    the first of ``n_candidates`` uniform points with that clearance (and distance), else
+    the one of largest clearance (the goal preferring points far enough from the start).
     """
     k = scene_cfg.max_obstacles
     t = scene_cfg.wall_thickness
@@ -127,6 +130,7 @@ def training_room(key: jax.Array, scene_cfg: SceneConfig = SceneConfig(), *, n_c
         raise ValueError(f"max_obstacles={k} leaves no slot for obstacles beside 4 walls and {n_trap_slots} trap segments")
     f32 = jnp.float32
     n_u = 3 + max_traps * 7 + n_free * 7 + 4 * n_candidates + 1
+    key, k_goal = jax.random.split(key)
     u = jax.random.uniform(key, (n_u,), f32)  # one draw, sliced below: cheap under vmap
     pos = [0]
 
@@ -207,6 +211,26 @@ def training_room(key: jax.Array, scene_cfg: SceneConfig = SceneConfig(), *, n_c
     g_ok = (g_sdf >= clr) & far
     g_fallback = jnp.argmax(jnp.where(far, g_sdf, g_sdf - 1e3))
     goal = g_pts[jnp.where(jnp.any(g_ok), jnp.argmax(g_ok), g_fallback)]
+    if scene_cfg.goal_reachable:
+        # Start: a uniform clear cell of the largest free component (no start sealed in a
+        # pocket); goal: a uniform clear cell of the same component far enough away. The
+        # candidate points above stand in where there is no such cell.
+        grid = flood.free_space_grid(obstacles, scene_cfg.room_size[1], scene_cfg.reach_resolution,
+                                     scene_cfg.reach_radius)
+        centers = grid.centers.reshape(-1, 2)
+        inside = jnp.all(jnp.abs(centers) <= span, axis=-1)  # the free ring outside the walls is no floor
+        clear = (grid.sdf >= clr).reshape(-1) & inside
+        size = grid.size.reshape(-1)
+        label = grid.label.reshape(-1)
+        k_s, k_g = jax.random.split(k_goal)
+        s_cell = clear & (size == jnp.max(jnp.where(clear, size, 0)))
+        i_s = jnp.argmax(jnp.where(s_cell, jax.random.uniform(k_s, clear.shape), -1.0))
+        has_start = jnp.any(s_cell)
+        start_xy = jnp.where(has_start, centers[i_s], start_xy)
+        g_cell = (clear & (label == label[i_s]) & has_start
+                  & (jnp.linalg.norm(centers - start_xy, axis=-1) >= scene_cfg.min_goal_distance))
+        i_g = jnp.argmax(jnp.where(g_cell, jax.random.uniform(k_g, clear.shape), -1.0))
+        goal = jnp.where(jnp.any(g_cell), centers[i_g], goal)
     yaw0 = between((-math.pi, math.pi))
     assert pos[0] == n_u, (pos[0], n_u)
     trial = Trial(start=jnp.concatenate([start_xy, yaw0[None]]).astype(f32), goal=goal.astype(f32))

@@ -1,0 +1,64 @@
+"""JAX free-space components against scipy's labelling, and training rooms whose goals are reachable."""
+import jax
+import jax.numpy as jnp
+import numpy as np
+from scipy import ndimage
+
+from seanav_jax.config import SceneConfig
+from seanav_jax.envs import flood, scenes
+from seanav_jax.envs.occupancy import reachable
+
+_labels = jax.jit(flood.component_labels, static_argnums=1)
+
+
+def _same_partition(ours: np.ndarray, ref: np.ndarray, free: np.ndarray) -> bool:
+    """Both labellings split the free cells into the same sets."""
+    pairs = {(a, b) for a, b in zip(ours[free], ref[free])}
+    return len(pairs) == len({a for a, _ in pairs}) == len({b for _, b in pairs})
+
+
+def test_component_labels_match_scipy():
+    rng = np.random.default_rng(0)
+    for density in (0.3, 0.45, 0.6):  # around the percolation threshold: many components
+        free = rng.random((40, 40)) > density
+        ours = np.asarray(_labels(jnp.asarray(free), 4 * 40 * 40))
+        ref, _ = ndimage.label(free)  # 4-connectivity by default
+        assert _same_partition(ours, ref, free)
+        assert np.all(ours[~free] == free.size)
+        # each label is the smallest flat index of its component
+        flat = np.arange(free.size).reshape(free.shape)
+        for lab in np.unique(ours[free]):
+            assert lab == flat[ours == lab].min()
+
+
+def test_component_labels_hand_example():
+    free = np.array([[1, 1, 0, 1],
+                     [0, 1, 0, 1],
+                     [1, 0, 0, 1]], bool)
+    expect = np.array([[0, 0, 12, 3],
+                       [12, 0, 12, 3],
+                       [8, 12, 12, 3]])
+    np.testing.assert_array_equal(_labels(jnp.asarray(free), 100), expect)
+
+
+def test_free_space_grid_sizes_and_walls():
+    cfg = SceneConfig(grid=(1, 1), coverage=(0.0, 0.0), room_size=(6.0, 6.0))
+    scene, _ = jax.jit(scenes.training_room, static_argnums=1)(jax.random.PRNGKey(0), cfg)
+    g = jax.jit(flood.free_space_grid, static_argnums=(1, 2, 3))(scene.obstacles, 8.0, 0.1, 0.3)
+    assert g.free.shape == (80, 80)
+    inside = np.all(np.abs(np.asarray(g.centers)) < 3.0 - 0.05 - 0.3, axis=-1)  # empty room's interior
+    lab = np.asarray(g.label)
+    assert len(np.unique(lab[inside])) == 1  # one component inside the walls
+    outside = np.any(np.abs(np.asarray(g.centers)) > 3.0 + 0.1 + 0.3 + 0.05, axis=-1)
+    assert not set(np.unique(lab[outside])) & set(np.unique(lab[inside]))  # walls separate them
+    assert int(np.asarray(g.size)[inside][0]) == int(np.sum(lab == lab[inside][0]))
+
+
+def test_training_goals_are_reachable():
+    cfg = SceneConfig()
+    rooms, trials = jax.jit(jax.vmap(scenes.training_room, in_axes=(0, None)), static_argnums=1)(
+        jax.random.split(jax.random.PRNGKey(3), 64), cfg)
+    rooms, trials = jax.tree.map(np.asarray, rooms), jax.tree.map(np.asarray, trials)
+    ok = [reachable(jax.tree.map(lambda x: x[i], rooms).obstacles, rooms.half_size[i], trials.start[i, :2],
+                    trials.goal[i], radius=0.3, resolution=0.05) for i in range(64)]
+    assert np.mean(ok) >= 0.94  # the scene-file reachability, at 0.05 m; 0.78 without goal_reachable
