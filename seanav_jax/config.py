@@ -136,11 +136,11 @@ class SceneConfig:
     start_clearance: float = 0.5  # m, free space around start and goal
     min_goal_distance: float = 2.0  # m, training episodes (evaluation uses 6 m)
     # OPEN: training starts and goals are drawn in the largest free component of the room for
-    # a disc of reach_radius m (on a reach_resolution m grid, envs/flood.py), so that goals
-    # are reachable, as the evaluation arenas' are. Without it 22 % of the default rooms'
-    # goals could not be reached, and those episodes ran the whole 60 s.
+    # a disc of reach_radius m (on a grid of reach_cells^2 cells over the room, envs/flood.py),
+    # so that goals are reachable, as the evaluation arenas' are. Without it 22 % of the
+    # default rooms' goals could not be reached, and those episodes ran the whole 60 s.
     goal_reachable: bool = True
-    reach_resolution: float = 0.1  # m
+    reach_cells: int = 64  # cells per side: 0.09-0.16 m for 6-10 m rooms
     reach_radius: float = 0.3  # m, as occupancy.sample_reachable_trials
 
 

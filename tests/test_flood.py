@@ -44,8 +44,9 @@ def test_component_labels_hand_example():
 def test_free_space_grid_sizes_and_walls():
     cfg = SceneConfig(grid=(1, 1), coverage=(0.0, 0.0), room_size=(6.0, 6.0))
     scene, _ = jax.jit(scenes.training_room, static_argnums=1)(jax.random.PRNGKey(0), cfg)
-    g = jax.jit(flood.free_space_grid, static_argnums=(1, 2, 3))(scene.obstacles, 8.0, 0.1, 0.3)
+    g = jax.jit(flood.free_space_grid, static_argnums=(2, 3))(scene.obstacles, 4.0, 80, 0.3)  # 0.1 m cells
     assert g.free.shape == (80, 80)
+    np.testing.assert_allclose(np.asarray(g.centers)[0, :2], [[-3.95, -3.95], [-3.85, -3.95]], atol=1e-6)
     inside = np.all(np.abs(np.asarray(g.centers)) < 3.0 - 0.05 - 0.3, axis=-1)  # empty room's interior
     lab = np.asarray(g.label)
     assert len(np.unique(lab[inside])) == 1  # one component inside the walls

@@ -19,7 +19,7 @@ from seanav_jax.envs.types import Obstacles
 
 
 class CellGrid(NamedTuple):
-    """A square grid of n x n cells of side ``resolution`` centred on the origin.
+    """A square grid of n x n cells centred on the origin.
 
     centers: (n, n, 2) cell centres (x along axis 1, y along axis 0);
     sdf: (n, n) scene distance at each centre; free: (n, n) bool, sdf >= the disc radius;
@@ -35,20 +35,12 @@ class CellGrid(NamedTuple):
     size: jax.Array
 
 
-def grid_cells(extent: float, resolution: float) -> int:
-    """Cells per side of a grid covering a square of side ``extent`` m."""
-    return int(math.ceil(extent / resolution))
-
-
-def cell_centers(n: int, resolution: float) -> jax.Array:
-    """(n, n, 2) centres of an n x n grid of ``resolution`` m cells centred on the origin."""
-    c = (jnp.arange(n, dtype=jnp.float32) - (n - 1) / 2.0) * resolution
+def cell_centers(n: int, half_extent) -> jax.Array:
+    """(n, n, 2) centres of an n x n grid of cells covering [-half_extent, half_extent]^2 m
+    (cells of side 2 half_extent / n; half_extent may be traced)."""
+    res = 2.0 * jnp.asarray(half_extent, jnp.float32) / n
+    c = (jnp.arange(n, dtype=jnp.float32) - (n - 1) / 2.0) * res
     return jnp.stack(jnp.meshgrid(c, c, indexing="xy"), axis=-1)
-
-
-def point_cell(xy: jax.Array, n: int, resolution: float) -> jax.Array:
-    """(row, col) int32 of the cell holding point xy (2,) m, clipped to the grid."""
-    return jnp.clip(jnp.round(xy[::-1] / resolution + (n - 1) / 2.0).astype(jnp.int32), 0, n - 1)
 
 
 def _neighbour_min(label: jax.Array, fill) -> jax.Array:
@@ -69,9 +61,10 @@ def component_labels(free: jax.Array, max_iters: int) -> jax.Array:
     """4-connected components of ``free`` (n, n) bool by min-label propagation -> (n, n) int32:
     each free cell gets the smallest flat index of its component, occupied cells n * n.
 
-    A round lets labels travel one cell, so it converges within the longest shortest path
-    of a component; ``max_iters`` rounds bound the loop under vmap (longer paths than that
-    leave a component split in parts, i.e. seen as smaller, never merged with another).
+    A round takes the neighbours' minimum, then follows labels twice (pointer jumping), so
+    it converges in far fewer rounds than the longest path of a component; ``max_iters``
+    rounds bound the loop under vmap (stopping early leaves a component split in parts,
+    i.e. seen as smaller, never merged with another).
     """
     n2 = free.size
     init = jnp.where(free, jnp.arange(n2, dtype=jnp.int32).reshape(free.shape), n2)
@@ -83,22 +76,28 @@ def component_labels(free: jax.Array, max_iters: int) -> jax.Array:
     def body(c):
         label, _, i = c
         new = jnp.where(free, _neighbour_min(label, n2), n2)
+        # Pointer jumping: a cell's label is the index of a cell of its component whose own
+        # label is no larger, so taking that cell's label twice keeps the invariant and lets
+        # labels cross long corridors in a few rounds instead of one cell per round.
+        flat = jnp.append(new.reshape(-1), n2)
+        for _ in range(2):
+            flat = jnp.append(flat[flat[:-1]], n2)
+        new = flat[:-1].reshape(free.shape)
         return new, jnp.any(new != label), i + 1
 
     label, _, _ = lax.while_loop(cond, body, (init, jnp.array(True), jnp.array(0)))
     return label
 
 
-def free_space_grid(obstacles: Obstacles, extent: float, resolution: float, radius: float,
+def free_space_grid(obstacles: Obstacles, half_extent, n: int, radius: float,
                     max_iters: int | None = None) -> CellGrid:
-    """Free cells and their components, for a disc of ``radius`` m, on a grid covering a
-    square of side ``extent`` m. ``max_iters`` defaults to 4 n (n cells a side), enough for
-    the winding paths of a room."""
-    n = grid_cells(extent, resolution)
-    centers = cell_centers(n, resolution)
+    """Free cells and their components, for a disc of ``radius`` m, on an n x n grid covering
+    [-half_extent, half_extent]^2 m (half_extent may be traced: one grid per room size).
+    ``max_iters`` defaults to n rounds, ample with pointer jumping."""
+    centers = cell_centers(n, half_extent)
     sdf = geometry.scene_sdf(centers.reshape(-1, 2), obstacles).reshape(n, n)
     free = sdf >= radius
-    label = component_labels(free, 4 * n if max_iters is None else max_iters)
+    label = component_labels(free, n if max_iters is None else max_iters)
     counts = jax.ops.segment_sum(free.reshape(-1).astype(jnp.int32), label.reshape(-1), num_segments=n * n + 1)
     size = jnp.where(free, counts[label], 0)
     return CellGrid(centers=centers, sdf=sdf, free=free, label=label, size=size)

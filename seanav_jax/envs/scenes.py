@@ -215,8 +215,7 @@ def training_room(key: jax.Array, scene_cfg: SceneConfig = SceneConfig(), *, n_c
         # Start: a uniform clear cell of the largest free component (no start sealed in a
         # pocket); goal: a uniform clear cell of the same component far enough away. The
         # candidate points above stand in where there is no such cell.
-        grid = flood.free_space_grid(obstacles, scene_cfg.room_size[1], scene_cfg.reach_resolution,
-                                     scene_cfg.reach_radius)
+        grid = flood.free_space_grid(obstacles, h, scene_cfg.reach_cells, scene_cfg.reach_radius)
         centers = grid.centers.reshape(-1, 2)
         inside = jnp.all(jnp.abs(centers) <= span, axis=-1)  # the free ring outside the walls is no floor
         clear = (grid.sdf >= clr).reshape(-1) & inside
