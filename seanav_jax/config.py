@@ -155,6 +155,15 @@ class EnvConfig:
     d_sigma: float = 0.5  # m, Table 6
     t_stay: float = 1.0  # s, Table 6
     clip_to_safe_range: bool = False  # True for the l_reg ablation: hard-clip to Eq. 3 bounds
+    # OPEN (not in the paper): an env whose state or reward is not finite, or whose physical
+    # footprint is still deeper than this inside an obstacle after contact resolution (m), has
+    # blown up; BaseNavEnv.step resets it alone and counts it (env/n_blowups). Resolved
+    # contact leaves less than 1 cm, so a healthy step never comes near 0.1 m.
+    blowup_depth: float = 0.1
+    # OPEN: share of the envs whose spare room is redrawn per PPO update (BaseNavEnv.
+    # refresh_spares); used spares go first. 1 redraws all. A 48-step rollout ends a few
+    # per cent of the episodes, so 1/4 leaves nearly every new episode a new room.
+    spare_refresh_fraction: float = 0.25
     body: BodyConfig = field(default_factory=BodyConfig)
     servo: ServoConfig = field(default_factory=ServoConfig)
     sensor: SensorConfig = field(default_factory=SensorConfig)
@@ -165,6 +174,8 @@ class EnvConfig:
     def __post_init__(self):
         if self.termination not in TERMINATIONS:
             raise ValueError(f"termination={self.termination!r}; valid: {', '.join(TERMINATIONS)}")
+        if not 0.0 < self.spare_refresh_fraction <= 1.0:
+            raise ValueError(f"spare_refresh_fraction={self.spare_refresh_fraction!r}; valid: (0, 1]")
 
 
 @dataclass(frozen=True)

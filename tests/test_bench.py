@@ -1,22 +1,105 @@
 """The benchmark at tiny sizes, so that it runs in CI and cannot rot."""
 import json
+import math
 import subprocess
 import sys
 
-from seanav_jax.experiments.bench import env_throughput, train_throughput
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from seanav_jax.experiments import bench
 
 
-def test_env_and_train_throughput_at_tiny_sizes():
-    env = env_throughput(4, unrolls=1, unroll=4)
-    assert env["envs"] == 4 and env["steps_per_s"] > 0 and env["compile_s"] >= 0
-    train = train_throughput(8, updates=1, preset="tiny")
-    assert train["steps_per_s"] > 0 and train["update_s"] > 0
+def _positive_finite(x) -> bool:
+    return isinstance(x, (int, float)) and math.isfinite(x) and x > 0
 
 
-def test_bench_cli_writes_json_with_provenance(tmp_path):
+def test_bench_cli_runs_every_section_at_tiny_sizes(tmp_path):
     out = tmp_path / "b.json"
-    proc = subprocess.run([sys.executable, "-m", "seanav_jax.experiments.bench", "--envs", "2", "--unrolls", "1",
-                           "--json", str(out)], capture_output=True, text=True, timeout=600)
+    cmd = [sys.executable, "-m", "seanav_jax.experiments.bench", "--preset", "tiny", "--envs", "16",
+           "--only", "env,rollout,train,brax,eval,ttq", "--unrolls", "1", "--train-updates", "1",
+           "--eval-trials", "2", "--eval-horizon", "0.2", "--ttq-every", "2", "--ttq-run-dir", str(tmp_path / "ttq"), "--json", str(out)]
+    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=900)
     assert proc.returncode == 0, proc.stderr[-1500:]
     res = json.loads(out.read_text())
-    assert res["env"][0]["envs"] == 2 and {"commit", "device", "command"} <= set(res["provenance"])
+    assert {"commit", "device", "command", "wall_s"} <= set(res["provenance"]) and res["device"]
+    for section in ("env", "rollout", "train", "brax"):
+        (row,) = res[section]
+        assert row["envs"] == 16, section
+        for key in ("steps_per_s", "compile_s"):
+            assert _positive_finite(row[key]), (section, key, row[key])
+    assert _positive_finite(res["rollout"][0]["unroll_s"]) and _positive_finite(res["train"][0]["update_s"])
+    train, brax = res["train"][0], res["brax"][0]
+    assert math.isfinite(train["update_share"]) and train["update_share"] < 1
+    # one Brax training step has our update's geometry: 16 envs x 8 steps, 2 minibatches, 1 epoch
+    assert (brax["batch_size"] * brax["num_minibatches"], brax["unroll_length"], brax["num_updates_per_batch"]) == (16, 8, 1)
+    assert "flattened observation" in brax["network_note"]
+    (ratio,) = res["ratio"]
+    assert ratio["ours_steps_per_s"] == train["steps_per_s"] and ratio["brax_steps_per_s"] == brax["steps_per_s"]
+    assert ratio["ours_over_brax"] == pytest.approx(train["steps_per_s"] / brax["steps_per_s"], abs=1e-3)
+    sweep = res["eval_sweep"]
+    assert _positive_finite(sweep["total_s"]) and set(sweep["results"]) == {"easy", "medium", "hard"}
+    assert sweep["trials"] == 2 and sweep["load"]["cpu_count"] >= 1
+    ttq = res["time_to_quality"]
+    assert ttq["checkpoints"] == 2 and 1 <= len(ttq["evaluated"]) <= 2  # tiny: 2 updates, a checkpoint each
+    assert all(p["wall_s"] > 0 and set(p) >= {"easy", "medium", "hard", "met"} for p in ttq["evaluated"])
+    assert ttq["time_to_quality_s"] is None or ttq["time_to_quality_s"] > 0
+
+
+@pytest.mark.parametrize("argv, valid", [
+    (["--envs", "abc"], "positive integers"),
+    (["--envs", "0"], "positive integers"),
+    (["--only", "env,nope"], "valid: env, rollout, train, brax, eval, ttq"),
+    (["--only", "brax", "--brax-envs", "6"], "divisible"),
+    (["--only", "ttq", "--ttq-run", "/nonexistent"], "run directory"),
+])
+def test_bad_input_is_one_line_and_exit_2(argv, valid, capsys):
+    with pytest.raises(SystemExit) as e:
+        bench.main(argv)
+    err = capsys.readouterr().err
+    assert e.value.code == 2 and valid in err and err.count("\n") == 1
+
+
+def test_paper_row_is_met_only_when_every_difficulty_meets_it():
+    row = {"easy": {"SR": 100.0, "CR": 0.0}, "medium": {"SR": 97.0, "CR": 1.33}, "hard": {"SR": 95.67, "CR": 2.33}}
+    assert bench.meets_paper_row(row)
+    assert not bench.meets_paper_row({**row, "hard": {"SR": 95.0, "CR": 0.0}})
+    assert not bench.meets_paper_row({**row, "easy": {"SR": 100.0, "CR": 1.0}})
+    assert not bench.meets_paper_row({"easy": row["easy"]})
+
+
+def test_run_start_time_is_the_last_row_less_the_session(tmp_path):
+    (tmp_path / "metrics.csv").write_text("update,env_steps,seed,wall_time\n1,8,0,1000.0\n2,16,0,1010.0\n")
+    (tmp_path / "wall.json").write_text(json.dumps({"train_wall_s": 25.0, "sessions": [{"wall_s": 25.0}]}))
+    assert bench.run_start_time(tmp_path) == pytest.approx(985.0)
+    (tmp_path / "wall.json").write_text(json.dumps({"train_wall_s": 9.0, "sessions": [{"wall_s": 4.0}, {"wall_s": 5.0}]}))
+    with pytest.raises(ValueError, match="2 sessions"):
+        bench.run_start_time(tmp_path)
+
+
+def test_device_put_replicated_shim_is_contained():
+    had = hasattr(jax, "device_put_replicated")
+    tree = {"a": jnp.arange(3.0), "b": 2}
+    with bench.brax_jax_compat():
+        out = jax.device_put_replicated(tree, jax.local_devices()[:1])
+    assert np.asarray(out["a"]).shape == (1, 3) and np.asarray(out["b"]).tolist() == [2]
+    assert not out["a"].weak_type
+    assert hasattr(jax, "device_put_replicated") == had
+
+
+def test_brax_geometry_matches_one_of_our_updates():
+    cfg = bench.bench_config("paper", 1280)
+    geo = bench.brax_geometry(cfg)
+    assert geo == {"num_envs": 1280, "unroll_length": 48, "batch_size": 320, "num_minibatches": 4,
+                   "num_updates_per_batch": 5}
+    assert geo["batch_size"] * geo["num_minibatches"] * geo["unroll_length"] == 1280 * 48
+
+
+def test_coarse_pass_takes_every_nth_checkpoint_and_the_last():
+    assert bench.coarse_then_fine(10, 4) == [3, 7, 9]
+    assert bench.coarse_then_fine(8, 4) == [3, 7]
+    assert bench.coarse_then_fine(3, 5) == [2]
+    assert bench.coarse_then_fine(2, 1) == [0, 1]
+    assert bench.coarse_then_fine(0, 3) == []

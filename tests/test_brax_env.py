@@ -20,5 +20,10 @@ def test_brax_wrappers_accept_the_env_and_step_it():
         dones.append(np.asarray(state.done))
         assert np.all(np.isfinite(state.obs)) and state.reward.shape == (2,)
     assert np.asarray(dones)[4].all()  # truncated at 0.1 s = 5 steps
+    # The auto-reset restarted the episode itself, not only its observation: step 5 ran in a
+    # fresh episode (step counter 1), its state and observation agreeing.
+    nav = state.pipeline_state
+    np.testing.assert_array_equal(nav.step, [1, 1])
+    np.testing.assert_array_equal(state.obs[:, -2:], nav.obs.goal)
     assert float(state.info["truncation"].max()) in (0.0, 1.0)
     assert {"r_guide", "r_collision", "collision"} <= set(state.metrics)

@@ -60,9 +60,21 @@ def test_train_smoke_then_refuses_to_overwrite(tmp_path):
     (["--disable", "r_nothing"], ["r_nothing", "valid: r_guide"]),
     (["--preset", "huge"], ["invalid choice"]),
     (["--resume", "/nonexistent/run"], ["no config.json"]),
+    (["--resume", "/nonexistent/run", "--set", "ppo.lr=1e-4"], ["drop --set"]),
+    (["--steps", "0"], ["total_steps (--steps) = 0: must be >= 1"]),
+    (["--set", "ppo.num_minibatches=3", "--preset", "tiny"], ["not divisible by ppo.num_minibatches = 3"]),
+    (["--minutes", "-1"], ["--minutes -1.0: must be > 0"]),
 ])
 def test_train_bad_input(args, needles, tmp_path):
     _one_line_error(_run("seanav_jax.experiments.train", "--run-dir", str(tmp_path / "r"), *args), *needles)
+    assert not (tmp_path / "r").exists()
+
+
+def test_train_resume_with_an_unreadable_config(tmp_path):
+    (tmp_path / "config.json").write_text('{"ppo": {"nope": 1}}')
+    _one_line_error(_run("seanav_jax.experiments.train", "--resume", str(tmp_path)), "config.json", "nope")
+    (tmp_path / "config.json").write_text("{trunc")
+    _one_line_error(_run("seanav_jax.experiments.train", "--resume", str(tmp_path)), "config.json", "JSONDecodeError")
 
 
 def test_ablate_rejects_unknown_names():

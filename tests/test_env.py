@@ -218,3 +218,19 @@ def test_auto_reset_keeps_pre_reset_observation():
     assert bool(tr.terminated)
     assert int(s2.step) == 0  # a fresh episode
     np.testing.assert_allclose(tr.next_obs.goal, s.obs.goal, atol=1e-6)  # pre-reset: still 0.2 m ahead
+
+
+def test_refresh_spares_redraws_used_spares_first():
+    """A quarter of the spares per call, the used ones (spare_fresh False) first."""
+    cfg = replace(EnvConfig(), spare_refresh_fraction=0.25)
+    env = BaseNavEnv(cfg)
+    states = jax.jit(jax.vmap(env.reset))(jax.random.split(jax.random.PRNGKey(0), 8))
+    states = states._replace(spare_fresh=jnp.array([True, False, True, True, True, True, False, True]))
+    new = jax.jit(env.refresh_spares)(states, jax.random.PRNGKey(1))
+    changed = np.any(np.asarray(new.spare_trial.goal) != np.asarray(states.spare_trial.goal), axis=-1)
+    np.testing.assert_array_equal(changed, [False, True, False, False, False, False, True, False])
+    assert np.asarray(new.spare_fresh).all()
+    # an auto-reset starts the spare and marks it used
+    stepped, _ = jax.jit(jax.vmap(env.step))(new._replace(step=jnp.full(8, env.episode_steps - 1)), jnp.zeros((8, 3)))
+    assert not np.asarray(stepped.spare_fresh).any()
+    np.testing.assert_array_equal(stepped.goal, new.spare_trial.goal)

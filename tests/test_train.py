@@ -5,7 +5,6 @@ bitwise, falls back over a corrupted checkpoint and never re-traces.
 """
 import json
 import math
-import os
 
 import chex
 import jax
@@ -20,7 +19,7 @@ from seanav_jax.io.checkpoint import (latest_checkpoint, list_checkpoints, load_
                                       verify_checkpoint)
 from seanav_jax.io.metrics import MetricsLogger, read_metrics
 from seanav_jax.ppo.loop import run_training
-from seanav_jax.ppo.train import TrainState, make_train, num_updates_of
+from seanav_jax.ppo.train import make_train, num_updates_of
 
 ENV = PointGoalEnv()
 N_UPDATES = 20

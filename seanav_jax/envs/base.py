@@ -8,7 +8,8 @@ method is a pure function of its arguments:
 - ``reset_to(key, scene, trial) -> EnvState``: a given arena and start/goal (evaluation).
 - ``physics_step(state, action) -> (EnvState, Transition)``: one 50 Hz control step, no reset.
 - ``step(state, action) -> (EnvState, Transition)``: ``physics_step`` plus auto-reset where
-  the episode ended; ``Transition.next_obs`` is the observation before the reset.
+  the episode ended or the physics blew up; ``Transition.next_obs`` is the observation
+  before the reset.
 - ``refresh_spares(states, key) -> states``: batched; draws the rooms that the next
   auto-resets will use. Drawing a room costs more than a physics step, so the trainer
   calls this once per rollout instead of drawing one inside every step.
@@ -18,11 +19,13 @@ robot frame (x forward, y left).
 """
 from __future__ import annotations
 
+import math
 from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
 import mujoco
+from jax import lax
 import numpy as np
 from mujoco import mjx
 
@@ -43,7 +46,9 @@ class EnvState(NamedTuple):
     step: control steps since reset. dwell: consecutive steps within d_sigma.
     dynamics: friction and mass of this episode. collided / reached: flags over the
     episode so far. spare_scene / spare_trial: the episode the next auto-reset starts
-    (drawn in batches by ``refresh_spares``, off the per-step path). key: PRNG key.
+    (drawn in batches by ``refresh_spares``, off the per-step path); spare_fresh: whether
+    that spare is a newly drawn room not yet started (False after a reset, which leaves
+    the current episode as the spare). key: PRNG key.
     """
 
     data: mjx.Data
@@ -60,6 +65,7 @@ class EnvState(NamedTuple):
     reached: jax.Array
     spare_scene: Scene
     spare_trial: Trial
+    spare_fresh: jax.Array
     key: jax.Array
 
 
@@ -86,6 +92,22 @@ def _clip_norm(v: jax.Array, limit) -> jax.Array:
     return v * jnp.minimum(1.0, limit / jnp.maximum(n, 1e-9))
 
 
+def cut_blowup(tr: Transition, obs: Observation, blowup: jax.Array) -> Transition:
+    """Where ``blowup``: the step as a truncation with zero reward, terms and metrics (the
+    blow-up count kept) whose next_obs is ``obs``, the last finite observation, so nothing
+    non-finite reaches the learner; the bootstrap target becomes V(obs)."""
+
+    def zero(x):
+        return jnp.where(blowup, jnp.zeros_like(x), x)
+
+    return tr._replace(
+        reward=zero(tr.reward), terms=jax.tree.map(zero, tr.terms),
+        metrics={k: v if k == "n_blowups" else zero(v) for k, v in tr.metrics.items()},
+        next_obs=jax.tree.map(lambda a, b: jnp.where(blowup, a, b), obs, tr.next_obs),
+        terminated=tr.terminated & ~blowup, truncated=tr.truncated | blowup,
+    )
+
+
 class BaseNavEnv:
     """SEA-Nav on the planar trunk. See the module docstring for the interface."""
 
@@ -109,6 +131,7 @@ class BaseNavEnv:
         exp_c, exp_r = body_circles(cfg, expanded=True)
         self._phys_circles = (jnp.asarray(phys_c), jnp.asarray(phys_r))
         self._exp_circles = (jnp.asarray(exp_c), jnp.asarray(exp_r))
+        self._same_centres = bool(np.array_equal(phys_c, exp_c))  # then one SDF serves both shapes
         safe = ActionLossConfig()
         self._safe_low, self._safe_high = jnp.asarray(safe.a_min), jnp.asarray(safe.a_max)
 
@@ -144,16 +167,29 @@ class BaseNavEnv:
             pos_hist=jnp.tile(start[:2], (s, 1)), yaw_rate_hist=jnp.zeros(s),
             step=jnp.int32(0), dwell=jnp.int32(0), dynamics=dynamics,
             collided=jnp.bool_(False), reached=jnp.bool_(False),
-            spare_scene=scene, spare_trial=Trial(start, goal), key=k_next,
+            spare_scene=scene, spare_trial=Trial(start, goal), spare_fresh=jnp.bool_(False), key=k_next,
         )
 
     def refresh_spares(self, states: EnvState, key: jax.Array) -> EnvState:
-        """New training rooms for the next auto-reset of every env (leading batch axis)."""
+        """New training rooms for the next auto-resets (states with a leading batch axis of n).
+
+        Only ceil(spare_refresh_fraction * n) rooms are drawn, for the envs whose spare was
+        used (random among them, then random among the rest): a room costs far more than a
+        step, and a 48-step rollout ends only a few per cent of the episodes. An env that
+        ends an episode before its spare is refreshed replays its last room and trial.
+        """
         from seanav_jax.envs.scenes import training_room
 
         n = states.step.shape[0]
-        scenes, trials = jax.vmap(lambda k: training_room(k, self.cfg.scene))(jax.random.split(key, n))
-        return states._replace(spare_scene=scenes, spare_trial=trials)
+        m = min(n, max(1, math.ceil(self.cfg.spare_refresh_fraction * n)))
+        k_pick, k_rooms = jax.random.split(key)
+        priority = (~states.spare_fresh).astype(jnp.float32) + 0.5 * jax.random.uniform(k_pick, (n,))
+        _, idx = lax.top_k(priority, m)
+        scenes, trials = jax.vmap(lambda k: training_room(k, self.cfg.scene))(jax.random.split(k_rooms, m))
+        put = lambda old, new: old.at[idx].set(new)  # noqa: E731
+        return states._replace(spare_scene=jax.tree.map(put, states.spare_scene, scenes),
+                               spare_trial=jax.tree.map(put, states.spare_trial, trials),
+                               spare_fresh=states.spare_fresh.at[idx].set(True))
 
     # ------------------------------------------------------------------ pieces
     def _rays(self, pose: jax.Array, obstacles: Obstacles) -> tuple[jax.Array, jax.Array]:
@@ -209,10 +245,9 @@ class BaseNavEnv:
             qvel = qvel.at[:2].add(-jnp.sum(inward[:, None] * n, axis=0))
         return qpos, qvel
 
-    def _collides(self, pose, obstacles: Obstacles, circles) -> jax.Array:
-        centers, radii = circles
-        world = pose[:2] + sensors.body_to_world(centers, pose[2])
-        return jnp.any(geometry.obstacle_sdf(world, obstacles) < radii[:, None])
+    def _sdf(self, pose, obstacles: Obstacles, centers) -> jax.Array:
+        """Signed distance (C, K) m from each circle centre (body frame) at pose to each obstacle."""
+        return geometry.obstacle_sdf(pose[:2] + sensors.body_to_world(centers, pose[2]), obstacles)
 
     @staticmethod
     def _move_obstacles(scene: Scene, dt: float) -> Scene:
@@ -248,9 +283,11 @@ class BaseNavEnv:
         v_body = sensors.world_to_body(qvel[:2], yaw)
         yaw_rate = qvel[2]
         dist, dirs = self._rays(qpos, scene.obstacles)
-        collision_expanded = self._collides(qpos, scene.obstacles, self._exp_circles)
-        collision = (collision_expanded if cfg.body.expansion
-                     else self._collides(qpos, scene.obstacles, self._phys_circles))
+        sdf = self._sdf(qpos, scene.obstacles, self._phys_circles[0])
+        sdf_exp = sdf if self._same_centres else self._sdf(qpos, scene.obstacles, self._exp_circles[0])
+        depth = jnp.max(self._phys_circles[1][:, None] - sdf)  # deepest penetration of the footprint (m)
+        collision_expanded = jnp.any(sdf_exp < self._exp_circles[1][:, None])
+        collision = collision_expanded if cfg.body.expansion else depth > 0.0
 
         to_goal = state.goal - pos
         goal_dist = jnp.linalg.norm(to_goal)
@@ -276,6 +313,8 @@ class BaseNavEnv:
         )
         terms = weighted_terms(inputs, rc, cfg.d_sigma, cfg.dt)
         reward = sum(terms.values())
+        blowup = ~(jnp.all(jnp.isfinite(qpos)) & jnp.all(jnp.isfinite(qvel)) & jnp.isfinite(reward)) | (
+            depth > cfg.blowup_depth)
 
         terminated = termination.goal_terminated(cfg.termination, inside, dwell, self.dwell_needed)
         truncated = termination.time_truncated(step, self.episode_steps) & ~terminated
@@ -293,7 +332,7 @@ class BaseNavEnv:
             data=data, scene=scene, goal=state.goal, obs=obs, prev_action=command,
             pos_hist=pos_hist, yaw_rate_hist=yaw_rate_hist, step=step, dwell=dwell,
             dynamics=state.dynamics, collided=collided, reached=reached,
-            spare_scene=state.spare_scene, spare_trial=state.spare_trial, key=k_next,
+            spare_scene=state.spare_scene, spare_trial=state.spare_trial, spare_fresh=state.spare_fresh, key=k_next,
         )
         metrics = {
             "goal_dist": goal_dist,
@@ -304,6 +343,7 @@ class BaseNavEnv:
             "episode_success": reached.astype(jnp.float32),
             "episode_collided": collided.astype(jnp.float32),
             "episode_seconds": step.astype(jnp.float32) * cfg.dt,
+            "n_blowups": blowup.astype(jnp.float32),
         }
         transition = Transition(
             obs=state.obs, action=jnp.asarray(action, jnp.float32), reward=reward, next_obs=obs,
@@ -312,8 +352,10 @@ class BaseNavEnv:
         return new_state, transition
 
     def step(self, state: EnvState, action: jax.Array) -> tuple[EnvState, Transition]:
-        """``physics_step``, then a fresh episode (in the spare room) wherever this one ended."""
+        """``physics_step``, then a fresh episode (in the spare room) wherever this one ended
+        or blew up (``transition.metrics['n_blowups']``, see ``cut_blowup``)."""
         new_state, transition = self.physics_step(state, action)
+        transition = cut_blowup(transition, state.obs, transition.metrics["n_blowups"] > 0)
         done = transition.terminated | transition.truncated
         k_reset, k_keep = jax.random.split(new_state.key)
         fresh = self.reset_to(k_reset, state.spare_scene, state.spare_trial)

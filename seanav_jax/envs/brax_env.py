@@ -1,10 +1,14 @@
 """The base tier behind ``brax.envs.Env``, so Brax's wrappers and trainers accept it.
 
-The Brax ``State`` carries: ``obs`` the flattened Observation (rays history, proprio
-history, goal), ``reward``, ``done`` (termination or truncation, as float),
-``metrics`` (every reward term and env metric of the step) and ``info`` (``nav``: our
-EnvState; ``truncation``: 1.0 where the time limit ended the episode, Brax's key for
-bootstrapping). Resets are left to Brax's wrappers (``physics_step`` underneath).
+The Brax ``State`` carries: ``pipeline_state`` our EnvState, ``obs`` the flattened
+Observation (rays history, proprio history, goal), ``reward``, ``done`` (termination or
+truncation, as float), ``metrics`` (every reward term and env metric of the step) and
+``info`` (``truncation``: 1.0 where the time limit ended the episode, Brax's key for
+bootstrapping). Resets are left to Brax's wrappers (``physics_step`` underneath). The
+EnvState lives in ``pipeline_state`` because that is what Brax's ``AutoResetWrapper``
+restores on ``done`` (with ``obs``): kept in ``info``, the episode would run on past its
+end. That wrapper restarts each env in its first episode's room; our own trainer draws a
+new room for every episode instead.
 """
 from __future__ import annotations
 
@@ -39,14 +43,14 @@ class BraxNavEnv(Env):
         nav = self.nav.reset(rng)
         zero_tr = jax.eval_shape(self.nav.physics_step, nav, jnp.zeros(3))[1]
         metrics = {k: jnp.zeros((), jnp.float32) for k in list(zero_tr.terms) + list(zero_tr.metrics)}
-        return State(pipeline_state=None, obs=flatten_observation(nav.obs), reward=jnp.float32(0.0),
-                     done=jnp.float32(0.0), metrics=metrics, info={"nav": nav, "truncation": jnp.float32(0.0)})
+        return State(pipeline_state=nav, obs=flatten_observation(nav.obs), reward=jnp.float32(0.0),
+                     done=jnp.float32(0.0), metrics=metrics, info={"truncation": jnp.float32(0.0)})
 
     def step(self, state: State, action: jax.Array) -> State:
-        nav, tr = self.nav.physics_step(state.info["nav"], action)
+        nav, tr = self.nav.physics_step(state.pipeline_state, action)
         done = (tr.terminated | tr.truncated).astype(jnp.float32)
-        info = {**state.info, "nav": nav, "truncation": tr.truncated.astype(jnp.float32)}
-        return state.replace(obs=flatten_observation(nav.obs), reward=tr.reward, done=done,
+        info = {**state.info, "truncation": tr.truncated.astype(jnp.float32)}
+        return state.replace(pipeline_state=nav, obs=flatten_observation(nav.obs), reward=tr.reward, done=done,
                              metrics=self._metrics(tr.terms, tr.metrics), info=info)
 
     @property

@@ -7,7 +7,6 @@ connected when a chain of 4-neighbouring free cells joins them. Lengths in metre
 """
 from __future__ import annotations
 
-import math
 from typing import NamedTuple
 
 import jax

@@ -62,7 +62,10 @@ def main(argv=None) -> int:
             train_args += ["--preset", args.preset]
     if args.budget:
         kind, value = parse_budget(args.budget)
-        train_args += ["--steps", str(int(value))] if kind == "steps" else ["--minutes", str(value)]
+        if kind == "minutes":
+            train_args += ["--minutes", str(value)]
+        elif not args.resume:  # a resumed run keeps the length in its config.json
+            train_args += ["--steps", str(int(value))]
     if args.trials:
         train_args += ["--eval-trials", str(args.trials)]
 

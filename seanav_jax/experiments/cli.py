@@ -27,3 +27,20 @@ def parse_list(text: str, valid, flag: str) -> list[str]:
     if bad or not items:
         fail(f"{flag} {bad[0] if bad else text!r} is not valid; valid: {', '.join(valid)}")
     return items
+
+
+def load_policy_or_fail(path, policy_seed: int | None = None):
+    """``io.policy.load_policy(path)`` -> (params, cfg, provenance), with a one-line error
+    (exit 2) for a bad file or a ``--policy-seed`` that the file does not hold."""
+    import jax
+
+    from seanav_jax.io.policy import PolicyFileError, load_policy
+
+    try:
+        params, cfg, prov = load_policy(path)
+    except PolicyFileError as e:
+        fail(str(e))
+    n = jax.tree.leaves(params)[0].shape[0]
+    if policy_seed is not None and not 0 <= policy_seed < n:
+        fail(f"--policy-seed {policy_seed}: {path} holds {n} seeds (valid: 0 to {n - 1})")
+    return params, cfg, prov

@@ -10,7 +10,7 @@ all seeds run in one jitted, vmapped rollout of a fixed horizon with masks.
 """
 from __future__ import annotations
 
-import dataclasses
+import functools
 import json
 import sys
 import time
@@ -42,6 +42,31 @@ class TrialOutcome(NamedTuple):
     path_length: jax.Array
 
 
+def initial_outcome(horizon_s: float) -> TrialOutcome:
+    """The outcome of one trial before its first step (unbatched)."""
+    return TrialOutcome(jnp.bool_(False), jnp.bool_(False), jnp.float32(horizon_s), jnp.float32(0.0))
+
+
+def trial_step(env: BaseNavEnv, params, state, outcome: TrialOutcome, t):
+    """Control step ``t`` (0-based) of one trial (unbatched) under the policy mean.
+
+    Returns (next state, outcome, Transition). The outcome stops changing once the trial
+    succeeded; the state keeps moving, and callers mask or drop the steps after that.
+    """
+    cfg = env.cfg
+    active = ~outcome.success
+    s2, tr = env.physics_step(state, policy_mean(params, state.obs))
+    step_len = jnp.linalg.norm(s2.data.qpos[:2] - state.data.qpos[:2])
+    newly = active & (tr.metrics["goal_dist"] < cfg.d_sigma)
+    outcome = TrialOutcome(
+        success=outcome.success | newly,
+        collided=outcome.collided | (active & (tr.metrics["collision_expanded"] > 0)),
+        time_to_goal=jnp.where(newly, (t + 1) * cfg.dt, outcome.time_to_goal),
+        path_length=outcome.path_length + jnp.where(active, step_len, 0.0),
+    )
+    return s2, outcome, tr
+
+
 def make_trial_runner(cfg: TrainConfig, horizon_s: float = 20.0):
     """A jitted ``run(params_S, scenes_SN, trials_SN, key) -> TrialOutcome (S, N)``.
 
@@ -50,28 +75,20 @@ def make_trial_runner(cfg: TrainConfig, horizon_s: float = 20.0):
     """
     env = BaseNavEnv(cfg.env)
     n_steps = int(round(horizon_s / cfg.env.dt))
-    d_sigma = cfg.env.d_sigma
+    step_all = jax.vmap(functools.partial(trial_step, env), in_axes=(None, 0, 0, None))
 
     def one_seed(params, scenes, trials, key):
         n = trials.goal.shape[0]
         states = jax.vmap(env.reset_to)(jax.random.split(key, n), scenes, trials)
-        zeros = jnp.zeros(n, bool)
-        carry0 = (states, zeros, zeros, jnp.full(n, horizon_s), jnp.zeros(n))
+        outcome0 = jax.tree.map(lambda x: jnp.broadcast_to(x, (n,)), initial_outcome(horizon_s))
 
         def body(carry, t):
-            s, success, collided, t_goal, path = carry
-            active = ~success
-            action = policy_mean(params, s.obs)
-            s2, tr = jax.vmap(env.physics_step)(s, action)
-            step_len = jnp.linalg.norm(s2.data.qpos[:, :2] - s.data.qpos[:, :2], axis=-1)
-            collided = collided | (active & (tr.metrics["collision_expanded"] > 0))
-            path = path + jnp.where(active, step_len, 0.0)
-            newly = active & (tr.metrics["goal_dist"] < d_sigma)
-            t_goal = jnp.where(newly, (t + 1) * cfg.env.dt, t_goal)
-            return (s2, success | newly, collided, t_goal, path), None
+            s, outcome = carry
+            s2, outcome, _ = step_all(params, s, outcome, t)
+            return (s2, outcome), None
 
-        (_, success, collided, t_goal, path), _ = jax.lax.scan(body, carry0, jnp.arange(n_steps))
-        return TrialOutcome(success, collided, t_goal, path)
+        (_, outcome), _ = jax.lax.scan(body, (states, outcome0), jnp.arange(n_steps))
+        return outcome
 
     return jax.jit(jax.vmap(one_seed))
 
@@ -106,12 +123,13 @@ def difficulty_suites(difficulty: str, trials: int, seeds: int, scene_cfg) -> tu
 
 
 def file_suites(path: str, trials: int, seeds: int, scene_cfg) -> tuple[str, Scene, Trial, dict]:
-    """A scene file's arena repeated for each trial: its own trials (cycled to ``trials``) or
-    reachable pairs sampled per seed."""
-    from seanav_jax.envs.scene_file import load_scene, sample_trials
+    """A scene file's arena (JSON or a mesh) repeated for each trial: its own trials (cycled to
+    ``trials``) or reachable pairs sampled per seed. A mesh's stats include ``mesh_fit``."""
+    from seanav_jax.envs.scene_file import sample_trials
+    from seanav_jax.envs.scene_io import load_any_scene
     from seanav_jax.envs.scenes import scene_stats
 
-    scene, file_trials, name = load_scene(path, scene_cfg)
+    scene, file_trials, name, fit = load_any_scene(path, scene_cfg)
     per_seed = []
     for s in range(seeds):
         tr = file_trials if file_trials is not None else sample_trials(scene, trials, seed=1000 + s)
@@ -120,7 +138,40 @@ def file_suites(path: str, trials: int, seeds: int, scene_cfg) -> tuple[str, Sce
         sc = jax.tree.map(lambda x: jnp.broadcast_to(jnp.asarray(x), (trials,) + jnp.shape(x)), scene)
         per_seed.append((sc, tr))
     scenes, trials_ = _stack_seeds(per_seed)
-    return name, scenes, trials_, scene_stats(scene)
+    stats = scene_stats(scene)
+    if fit is not None:
+        print(f"{path}: {fit.summary()}")
+        stats["mesh_fit"] = fit.to_dict()
+    return name, scenes, trials_, stats
+
+
+PLOT_TRIALS = 4  # trials drawn in one arena per suite (Fig. 4 shows two per arena)
+
+
+def suite_plots(params, cfg: TrainConfig, name: str, scene: Scene, trials: Trial, out_dir: Path, seed: int = 0,
+                horizon_s: float = 20.0) -> list[Path]:
+    """Fig. 4 (paths over the arena) and Fig. 6 (commands against the step) of one suite.
+
+    params: one policy (no seed axis); scene: one arena; trials: leaves (n, ...) in it.
+    Writes ``trajectories_<name>.png`` and ``velocity_<name>.png`` in ``out_dir``.
+    """
+    from seanav_jax.experiments.trajectory import trial_trajectories
+    from seanav_jax.io.plots import plot_trajectories, plot_velocity_profiles
+
+    n = trials.goal.shape[0]
+    scenes = jax.tree.map(lambda x: np.broadcast_to(np.asarray(x), (n,) + np.shape(x)), scene)
+    trajs = trial_trajectories(params, cfg, scenes, trials, seed=seed, horizon_s=horizon_s)
+    stem = "".join(ch if ch.isalnum() or ch in "-_." else "_" for ch in name)
+    return [plot_trajectories(scene, trajs, out_dir / f"trajectories_{stem}.png", title=f"{name}: {n} trials"),
+            plot_velocity_profiles(trajs, out_dir / f"velocity_{stem}.png", dt=cfg.env.dt, title=f"{name}: commands")]
+
+
+def export_path(base: str, name: str, several: bool) -> str:
+    """Where suite ``name``'s scene goes: ``base`` itself, or ``<stem>_<name><ext>`` when several suites export."""
+    if not several:
+        return base
+    b = Path(base)
+    return str(b.with_name(f"{b.stem}_{name}{b.suffix}"))
 
 
 def evaluate_policy(params, cfg: TrainConfig, suites: dict, seed: int = 0, horizon_s: float = 20.0) -> dict:
@@ -153,13 +204,18 @@ def build_parser() -> ArgumentParser:
     p = ArgumentParser(prog="python -m seanav_jax.experiments.evaluate", description=__doc__.split("\n\n")[0])
     p.add_argument("--difficulty", default=None,
                    help="comma-separated: easy, medium, hard (default: all three unless --scene is given)")
-    p.add_argument("--scene", action="append", default=[], metavar="FILE.json", help="a scene file; repeatable")
+    p.add_argument("--scene", action="append", default=[], metavar="FILE",
+                   help="a scene file: .json or a mesh (.obj .stl .ply .glb .gltf .off); repeatable")
     p.add_argument("--trials", type=int, default=100, help="trials per seed (default 100)")
     p.add_argument("--seeds", type=int, default=3, help="evaluation seeds (default 3)")
     p.add_argument("--policy", default=str(SHIPPED_POLICY), help="policy .npz (default: the shipped policy)")
     p.add_argument("--json", default=None, metavar="OUT", help="write the results JSON here")
     p.add_argument("--horizon", type=float, default=20.0, help="seconds per trial (default 20)")
     p.add_argument("--seed", type=int, default=0, help="PRNG seed of the rollouts' noise")
+    p.add_argument("--plots", default=None, metavar="DIR",
+                   help=f"also write a trajectory plot (Fig. 4) and a velocity plot (Fig. 6) of {PLOT_TRIALS} trials per suite here")
+    p.add_argument("--export-scene", default=None, metavar="PATH.json|PATH.glb",
+                   help="also write each suite's first arena and trial (seed 0) here; several suites get _<name> appended")
     return p
 
 
@@ -172,6 +228,17 @@ def main(argv=None) -> int:
     out = Path(args.json) if args.json else None
     if out is not None and out.is_dir():
         fail(f"--json {out} is a directory; give a file path")
+    plots_dir = Path(args.plots) if args.plots else None
+    if plots_dir is not None and plots_dir.exists() and not plots_dir.is_dir():
+        fail(f"--plots {plots_dir} is a file; give a directory (created if missing)")
+    from seanav_jax.envs.scene_file import SceneFormatError
+
+    if args.export_scene:
+        from seanav_jax.envs.scene_io import check_export_path
+        try:
+            check_export_path(args.export_scene)
+        except SceneFormatError as e:
+            fail(str(e))
     try:
         params, cfg, _ = load_policy(args.policy)
     except PolicyFileError as e:
@@ -181,7 +248,6 @@ def main(argv=None) -> int:
     for d in names:
         suites[d] = difficulty_suites(d, args.trials, args.seeds, cfg.env.scene)
     for path in args.scene:
-        from seanav_jax.envs.scene_file import SceneFormatError
         try:
             name, scenes, trials, stats = file_suites(path, args.trials, args.seeds, cfg.env.scene)
         except SceneFormatError as e:
@@ -194,6 +260,27 @@ def main(argv=None) -> int:
         out.parent.mkdir(parents=True, exist_ok=True)
         out.write_text(json.dumps(results, indent=1) + "\n")
         print(f"wrote {out}")
+    first = lambda tree: jax.tree.map(lambda x: np.asarray(x)[0, 0], tree)  # host indexing: no small compiles
+    if args.export_scene:
+        from seanav_jax.envs.scene_io import export_scene
+
+        for name, (scenes, trials, _) in suites.items():
+            path = export_scene(export_path(args.export_scene, name, len(suites) > 1), first(scenes), first(trials), name)
+            print(f"wrote {path}")
+    if plots_dir is not None:
+        from seanav_jax.envs.scenes import eval_arena, trial_seed
+
+        plots_dir.mkdir(parents=True, exist_ok=True)
+        policy0 = jax.tree.map(lambda x: np.asarray(x)[0], params)
+        for name, (scenes, trials, _) in suites.items():
+            if name in names:  # a difficulty: the arena of seed 0's trial 0, with PLOT_TRIALS trials in it
+                scene, tr = eval_arena(trial_seed(1000, 0), name, cfg.env.scene, PLOT_TRIALS)
+            else:
+                rows = np.concatenate([np.asarray(trials.start[0]), np.asarray(trials.goal[0])], axis=1)
+                keep = np.sort(np.unique(rows, axis=0, return_index=True)[1])[:PLOT_TRIALS]  # files' trials cycle
+                scene, tr = first(scenes), jax.tree.map(lambda x: np.asarray(x)[0][keep], trials)
+            for path in suite_plots(policy0, cfg, name, scene, tr, plots_dir, seed=args.seed, horizon_s=args.horizon):
+                print(f"wrote {path}")
     return 0
 
 

@@ -82,12 +82,66 @@ def resolve_config(args) -> tuple[TrainConfig, str]:
         except ValueError as e:
             fail(str(e))
     cfg = parse_overrides(cfg, args.set)
+    problem = size_problem(cfg)
+    if problem:
+        fail(problem)
     return cfg, preset
 
 
-def _wall(run_dir: Path) -> dict:
+def size_problem(cfg: TrainConfig) -> str | None:
+    """A one-line complaint about run sizes that cannot train (zero, negative), or None."""
+    sizes = {"total_steps (--steps)": cfg.total_steps, "seeds (--seeds)": cfg.seeds, "chunk_updates": cfg.chunk_updates,
+             "ppo.num_envs": cfg.ppo.num_envs, "ppo.unroll": cfg.ppo.unroll,
+             "ppo.num_minibatches": cfg.ppo.num_minibatches, "ppo.epochs": cfg.ppo.epochs}
+    bad = [f"{k} = {v}" for k, v in sizes.items() if v < 1]
+    if bad:
+        return f"{', '.join(bad)}: must be >= 1"
+    if (cfg.ppo.num_envs * cfg.ppo.unroll) % cfg.ppo.num_minibatches:
+        return (f"ppo.num_envs * ppo.unroll = {cfg.ppo.num_envs * cfg.ppo.unroll} is not divisible by "
+                f"ppo.num_minibatches = {cfg.ppo.num_minibatches}")
+    return None
+
+
+def read_wall(run_dir: Path) -> dict:
+    """The run's wall-clock record (wall.json): total training seconds and one entry a session."""
     p = run_dir / WALL_FILE
     return json.loads(p.read_text()) if p.exists() else {"train_wall_s": 0.0, "sessions": []}
+
+
+def train_session(cfg, env, run_dir: Path, trainer, *, resume: bool, overwrite: bool, quiet: bool, seed: int,
+                  minutes: float | None, prog: str):
+    """One training session of a CLI (train, train_locomotion): ``run_training`` with the
+    session's wall-clock appended to wall.json. Returns (state, None), or (None, exit code)
+    for a divergence (1) or an interruption (128 + signal); a refused run directory is a
+    one-line error (exit 2) and writes nothing."""
+    from seanav_jax.ppo.loop import DivergenceError, TrainingInterrupted, run_training
+
+    t0 = time.time()
+    wall = read_wall(run_dir) if resume else {"train_wall_s": 0.0, "sessions": []}
+    record = True  # False when the run directory was refused: nothing is written there
+    try:
+        deadline = None if minutes is None else t0 + 60.0 * minutes
+        state = run_training(cfg, env, run_dir, resume=resume, overwrite=overwrite, progress=not quiet, seed=seed,
+                             deadline=deadline, trainer=trainer)
+        return state, None
+    except (FileExistsError, ValueError) as e:
+        record = False
+        fail(str(e), prog)
+    except DivergenceError as e:
+        sys.stderr.write(f"{prog}: error: {e}\n")
+        return None, 1
+    except TrainingInterrupted as e:
+        print(f"interrupted by {e}; continue with --resume {run_dir}", flush=True)
+        return None, 128 + e.signum
+    except KeyboardInterrupt:
+        print(f"interrupted; the last checkpoint is kept; continue with --resume {run_dir}", flush=True)
+        return None, 130
+    finally:
+        if record and run_dir.exists():
+            wall["train_wall_s"] += time.time() - t0
+            wall["sessions"].append({"command": " ".join(sys.argv), "wall_s": round(time.time() - t0, 1),
+                                     "device": device_name(), "commit": git_commit()})
+            (run_dir / WALL_FILE).write_text(json.dumps(wall, indent=1) + "\n")
 
 
 def finish_run(run_dir: Path, cfg: TrainConfig, state, eval_trials: int | None, do_eval: bool, seed: int) -> dict:
@@ -95,7 +149,7 @@ def finish_run(run_dir: Path, cfg: TrainConfig, state, eval_trials: int | None, 
     from seanav_jax.io.plots import plot_learning_curves
     from seanav_jax.io.policy import save_policy
 
-    wall = _wall(run_dir)
+    wall = read_wall(run_dir)
     env_steps = int(np.asarray(state.env_steps)[0])
     prov = {
         "commit": git_commit(), "command": wall["sessions"][0]["command"] if wall["sessions"] else "",
@@ -122,19 +176,41 @@ def finish_run(run_dir: Path, cfg: TrainConfig, state, eval_trials: int | None, 
     return summary
 
 
+def resumed_config(run_dir: Path) -> TrainConfig:
+    """The config a run directory was started with (its config.json); one-line error otherwise."""
+    from seanav_jax.config import from_dict
+
+    cfg_path = run_dir / "config.json"
+    if not cfg_path.is_file():
+        fail(f"--resume {run_dir}: no config.json there; is it a run directory?")
+    try:
+        cfg = from_dict(TrainConfig, json.loads(cfg_path.read_text()))
+        problem = size_problem(cfg)
+    except (OSError, UnicodeDecodeError, ValueError, TypeError, AttributeError) as e:
+        fail(f"--resume {run_dir}: config.json is not a readable TrainConfig ({type(e).__name__}: {e})")
+    if problem:
+        fail(f"--resume {run_dir}: config.json: {problem}")
+    return cfg
+
+
 def main(argv=None) -> int:
     args = build_parser().parse_args(argv)
-    from seanav_jax.ppo.loop import DivergenceError, run_training
+    if args.minutes is not None and not args.minutes > 0:
+        fail(f"--minutes {args.minutes}: must be > 0")
+    if args.eval_trials is not None and args.eval_trials < 1:
+        fail(f"--eval-trials {args.eval_trials}: must be >= 1")
     from seanav_jax.ppo.train import make_train, num_updates_of
 
     if args.resume:
+        changed = [flag for flag, given in (
+            ("--preset", args.preset is not None), ("--set", bool(args.set)), ("--disable", bool(args.disable)),
+            ("--steps", args.steps is not None), ("--seeds", args.seeds is not None), ("--overwrite", args.overwrite),
+        ) if given]
+        if changed:
+            fail(f"--resume continues a run with its own config.json; drop {', '.join(changed)} "
+                 "(or start a new run with --run-dir)")
         run_dir = Path(args.resume)
-        cfg_path = run_dir / "config.json"
-        if not cfg_path.exists():
-            fail(f"--resume {run_dir}: no config.json there; is it a run directory?")
-        from seanav_jax.config import from_dict
-
-        cfg = from_dict(TrainConfig, json.loads(cfg_path.read_text()))
+        cfg = resumed_config(run_dir)
         preset = "resumed"
     else:
         cfg, preset = resolve_config(args)
@@ -144,28 +220,10 @@ def main(argv=None) -> int:
               f"({cfg.total_steps:,} steps, {cfg.ppo.num_envs} envs), about 15 minutes on 2 cores")
     env = BaseNavEnv(cfg.env)
     trainer = make_train(cfg, env)
-    t0 = time.time()
-    wall = _wall(run_dir) if args.resume else {"train_wall_s": 0.0, "sessions": []}
-    record = True  # False when the run directory was refused: nothing is written there
-    try:
-        deadline = None if args.minutes is None else t0 + 60.0 * args.minutes
-        state = run_training(cfg, env, run_dir, resume=bool(args.resume), overwrite=args.overwrite,
-                             progress=not args.quiet, seed=args.seed, deadline=deadline, trainer=trainer)
-    except (FileExistsError, ValueError) as e:
-        record = False
-        fail(str(e))
-    except DivergenceError as e:
-        sys.stderr.write(f"train: error: {e}\n")
-        return 1
-    except KeyboardInterrupt:
-        print("interrupted; the last completed chunk's checkpoint is kept; continue with --resume", run_dir)
-        return 130
-    finally:
-        if record and run_dir.exists():
-            wall["train_wall_s"] += time.time() - t0
-            wall["sessions"].append({"command": " ".join(sys.argv), "wall_s": round(time.time() - t0, 1),
-                                     "device": device_name(), "commit": git_commit()})
-            (run_dir / WALL_FILE).write_text(json.dumps(wall, indent=1) + "\n")
+    state, code = train_session(cfg, env, run_dir, trainer, resume=bool(args.resume), overwrite=args.overwrite,
+                                quiet=args.quiet, seed=args.seed, minutes=args.minutes, prog="train")
+    if state is None:
+        return code
     done = int(np.asarray(state.update_step)[0])
     if done < num_updates_of(cfg):
         print(f"stopped at update {done}/{num_updates_of(cfg)}; continue with --resume {run_dir}")

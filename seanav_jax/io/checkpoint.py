@@ -7,6 +7,10 @@ Both are written atomically (temp file in the same dir, flush + fsync, os.replac
 first: a checkpoint counts only once its .json exists and the checksum matches, so a crash
 mid-write leaves the previous checkpoint as the latest good one. Typed PRNG keys are stored
 as their key data and re-wrapped on load.
+
+Test hook: with ``SEANAV_TEST_STALL_WRITE=<file name>`` in the environment, the atomic write
+of that file stalls (for an hour) after half its bytes are in the temp file, so that a test
+can SIGKILL the process in the middle of a checkpoint write (tests/test_crash.py).
 """
 from __future__ import annotations
 
@@ -16,6 +20,7 @@ import json
 import os
 import re
 import tempfile
+import time
 from pathlib import Path
 
 import jax
@@ -24,6 +29,9 @@ import numpy as np
 CHECKPOINT_DIR = "checkpoints"
 FORMAT = 1
 _NAME = re.compile(r"^ckpt_(\d+)\.npz$")
+_TMP = re.compile(r"^\.ckpt_\d+\.(npz|json)\..*\.tmp$")
+_ADDRESS = re.compile(r" at 0x[0-9a-fA-F]+")
+STALL_ENV = "SEANAV_TEST_STALL_WRITE"
 _UMASK = os.umask(0)
 os.umask(_UMASK)
 
@@ -45,6 +53,11 @@ def atomic_write_bytes(path, data: bytes) -> None:
     try:
         os.fchmod(fd, 0o666 & ~_UMASK)  # mkstemp makes 0600; give the file the usual permissions
         with os.fdopen(fd, "wb") as f:
+            if os.environ.get(STALL_ENV) == path.name:
+                f.write(data[: len(data) // 2])
+                f.flush()
+                time.sleep(3600.0)
+                data = data[len(data) // 2:]
             f.write(data)
             f.flush()
             os.fsync(f.fileno())
@@ -61,6 +74,12 @@ def atomic_write_bytes(path, data: bytes) -> None:
             os.close(dfd)
     except OSError:
         pass
+
+
+def treedef_text(treedef) -> str:
+    """The tree structure as text, without the memory addresses that some static fields print
+    (mjx.Data's contact holds such objects), so that another process compares equal."""
+    return _ADDRESS.sub("", str(treedef))
 
 
 def _is_key(x) -> bool:
@@ -92,7 +111,7 @@ def save_checkpoint(run_dir, step: int, tree, *, keep: int | None = 3, extra: di
         "step": int(step),
         "sha256": hashlib.sha256(data).hexdigest(),
         "bytes": len(data),
-        "treedef": str(treedef),
+        "treedef": treedef_text(treedef),
         "leaves": meta,
         "extra": extra or {},
     }
@@ -117,25 +136,53 @@ def read_sidecar(path) -> dict:
     return json.loads(Path(path).with_suffix(".json").read_text())
 
 
-def verify_checkpoint(path) -> bool:
-    """True if the sidecar parses and the .npz has its size and sha256."""
+def checkpoint_problem(path) -> str | None:
+    """What is wrong with checkpoint ``path`` (missing or unreadable sidecar, truncated, checksum
+    mismatch), or None if its sidecar parses and the .npz has the recorded size and sha256."""
     path = Path(path)
     try:
-        side = read_sidecar(path)
         data = path.read_bytes()
+    except OSError as e:
+        return f"unreadable ({e.strerror})"
+    try:
+        side = read_sidecar(path)
+    except FileNotFoundError:
+        return "no sidecar .json (the write did not finish)"
     except (OSError, ValueError):
-        return False
-    return side.get("format") == FORMAT and len(data) == side.get("bytes") and (
-        hashlib.sha256(data).hexdigest() == side.get("sha256")
-    )
-
-
-def latest_checkpoint(run_dir) -> Path | None:
-    """Newest checkpoint whose checksum verifies; corrupted or half-written ones are skipped."""
-    for path in reversed(list_checkpoints(run_dir)):
-        if verify_checkpoint(path):
-            return path
+        return "unreadable sidecar .json"
+    if not isinstance(side, dict) or side.get("format") != FORMAT:
+        return f"sidecar is not checkpoint format {FORMAT}"
+    if len(data) != side.get("bytes"):
+        return f"truncated ({len(data)} of {side.get('bytes')} bytes)"
+    if hashlib.sha256(data).hexdigest() != side.get("sha256"):
+        return "checksum mismatch"
     return None
+
+
+def verify_checkpoint(path) -> bool:
+    """True if the sidecar parses and the .npz has its size and sha256."""
+    return checkpoint_problem(path) is None
+
+
+def latest_checkpoint(run_dir, skipped: list | None = None) -> Path | None:
+    """Newest checkpoint whose checksum verifies; corrupted or half-written ones are skipped
+    (appended to ``skipped`` as (path, problem) when given)."""
+    for path in reversed(list_checkpoints(run_dir)):
+        problem = checkpoint_problem(path)
+        if problem is None:
+            return path
+        if skipped is not None:
+            skipped.append((path, problem))
+    return None
+
+
+def remove_stale_temp_files(run_dir) -> list[Path]:
+    """Delete the temp files that writes killed mid-way left in run_dir/checkpoints; returns them."""
+    d = checkpoint_dir(run_dir)
+    stale = [p for p in d.iterdir() if _TMP.match(p.name)] if d.is_dir() else []
+    for p in stale:
+        p.unlink(missing_ok=True)
+    return stale
 
 
 def load_checkpoint(path, like):
@@ -143,18 +190,27 @@ def load_checkpoint(path, like):
     ``jax.ShapeDtypeStruct``, e.g. from ``jax.eval_shape``). Raises ValueError if the file is
     corrupted or its structure, shapes or dtypes differ from ``like``."""
     path = Path(path)
-    if not verify_checkpoint(path):
-        raise ValueError(f"checkpoint {path} is corrupted or incomplete (checksum mismatch)")
+    problem = checkpoint_problem(path)
+    if problem is not None:
+        raise ValueError(f"checkpoint {path} is corrupted or incomplete: {problem}")
     side = read_sidecar(path)
     like_leaves, treedef = jax.tree.flatten(like)
-    if str(treedef) != side["treedef"]:
+    same_tree = treedef_text(treedef) == _ADDRESS.sub("", str(side.get("treedef")))
+    if not same_tree or not isinstance(side.get("leaves"), list) or len(side["leaves"]) != len(like_leaves):
         raise ValueError(f"checkpoint {path} holds a different tree structure than expected")
-    with np.load(path, allow_pickle=False) as npz:
-        arrays = [npz[f"leaf_{i:05d}"] for i in range(len(side["leaves"]))]
+    try:
+        with np.load(path, allow_pickle=False) as npz:
+            arrays = [npz[f"leaf_{i:05d}"] for i in range(len(like_leaves))]
+    except Exception as e:  # a checksum-valid file that is no .npz: zip and npy errors come in many types
+        raise ValueError(f"checkpoint {path} is not a readable .npz ({type(e).__name__})") from None
     leaves = []
     for i, (arr, ref, meta) in enumerate(zip(arrays, like_leaves, side["leaves"])):
-        if meta["key_impl"] is not None:
-            leaf = jax.random.wrap_key_data(arr, impl=meta["key_impl"])
+        impl = meta.get("key_impl") if isinstance(meta, dict) else None
+        if impl is not None:
+            try:
+                leaf = jax.random.wrap_key_data(arr, impl=impl)
+            except Exception as e:
+                raise ValueError(f"checkpoint {path} leaf {i}: not PRNG key data of {impl!r} ({type(e).__name__})") from None
         else:
             leaf = arr
         if tuple(leaf.shape) != tuple(ref.shape) or leaf.dtype != ref.dtype:

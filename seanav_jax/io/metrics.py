@@ -53,13 +53,21 @@ class MetricsLogger:
         self._tb = {} if (tensorboard and SummaryWriter is not None) else None
 
     def truncate(self, first_update: int) -> None:
-        """Drop rows with update > first_update (rows a resumed run will write again)."""
+        """Drop rows with update > first_update (rows a resumed run will write again), and a
+        row that a killed process left half written."""
         if self.header is None:
             return
         with self.path.open(newline="") as f:
             rows = [r for r in csv.reader(f)][1:]
         i = self.header.index("update")
-        kept = [r for r in rows if int(float(r[i])) <= first_update]
+
+        def update_of(r):
+            try:
+                return int(float(r[i])) if len(r) == len(self.header) else None
+            except ValueError:
+                return None
+
+        kept = [r for r in rows if update_of(r) is not None and update_of(r) <= first_update]
         if len(kept) != len(rows):
             with self.path.open("w", newline="") as f:
                 w = csv.writer(f)

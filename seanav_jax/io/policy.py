@@ -49,8 +49,12 @@ def save_policy(path, params, cfg: TrainConfig, provenance: dict) -> Path:
     return path
 
 
-def load_policy(path) -> tuple[dict, TrainConfig, dict]:
-    """Read a policy file -> (params with leaves (S, ...), TrainConfig, provenance)."""
+def load_policy(path, config_cls=TrainConfig, example=example_observation, action_size: int = 3) -> tuple[dict, TrainConfig, dict]:
+    """Read a policy file -> (params with leaves (S, ...), config, provenance).
+
+    The defaults read navigation policies; another task passes its config class, its
+    ``example(cfg) -> Observation`` and its action size (the locomotion policy:
+    ``experiments.train_locomotion.load_locomotion_policy``)."""
     from seanav_jax.ppo.networks import init_policy
 
     path = Path(path)
@@ -67,10 +71,13 @@ def load_policy(path) -> tuple[dict, TrainConfig, dict]:
         raise PolicyFileError(f"policy file {path} has no __meta__ entry; write it with seanav_jax.io.policy.save_policy")
     try:
         meta = json.loads(arrays.pop("__meta__").tobytes().decode())
-        cfg = from_dict(TrainConfig, meta["config"])
+        cfg = from_dict(config_cls, meta["config"])
     except Exception as e:
-        raise PolicyFileError(f"policy file {path} has an unreadable config: {e}") from None
-    template = jax.eval_shape(lambda: init_policy(jax.random.PRNGKey(0), example_observation(cfg), cfg.ppo.network))
+        raise PolicyFileError(f"policy file {path} has an unreadable config: {' '.join(str(e).split())}") from None
+    try:
+        template = jax.eval_shape(lambda: init_policy(jax.random.PRNGKey(0), example(cfg), cfg.ppo.network, action_size))
+    except Exception as e:  # a config that parses but declares no buildable network
+        raise PolicyFileError(f"policy file {path} declares a network that cannot be built ({type(e).__name__})") from None
     leaves, treedef = jax.tree_util.tree_flatten_with_path(template)
     out = []
     seeds = None
@@ -79,11 +86,13 @@ def load_policy(path) -> tuple[dict, TrainConfig, dict]:
         if k not in arrays:
             raise PolicyFileError(f"policy file {path} lacks parameter {k!r} of its declared network")
         a = arrays.pop(k)
-        if a.shape[1:] != spec.shape:
+        if a.ndim != len(spec.shape) + 1 or a.shape[1:] != spec.shape:
             raise PolicyFileError(f"policy file {path}: parameter {k!r} has shape {a.shape[1:]}, the network needs {spec.shape}")
         seeds = a.shape[0] if seeds is None else seeds
-        if a.shape[0] != seeds:
+        if a.shape[0] != seeds or seeds == 0:
             raise PolicyFileError(f"policy file {path}: parameter {k!r} holds {a.shape[0]} seeds, others {seeds}")
+        if a.dtype.kind not in "fiu" or not np.all(np.isfinite(a)):
+            raise PolicyFileError(f"policy file {path}: parameter {k!r} is not all finite numbers (dtype {a.dtype})")
         out.append(jnp.asarray(a, spec.dtype))
     if arrays:
         raise PolicyFileError(f"policy file {path} has parameters its network does not use: {sorted(arrays)[:3]}")

@@ -1,7 +1,6 @@
 """Generalised advantage estimation that keeps termination and truncation apart."""
 from __future__ import annotations
 
-import jax
 import jax.numpy as jnp
 from jax import lax
 

@@ -7,12 +7,19 @@ then writes a checkpoint of the seed-batched TrainState, in that order, so a cra
 the two at worst duplicates rows, which ``resume`` trims. Resuming loads the latest good
 checkpoint and runs the same executable on the same state: the result is bitwise the run
 that was never interrupted.
+
+SIGINT and SIGTERM do not interrupt a chunk: the chunk in flight finishes, is logged and
+checkpointed, and then ``TrainingInterrupted`` is raised. A second SIGINT raises
+KeyboardInterrupt at once (the checkpoint of the chunk before is kept).
 """
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import json
 import shutil
+import signal
+import threading
 import time
 from pathlib import Path
 
@@ -22,9 +29,10 @@ import numpy as np
 from tqdm.auto import tqdm
 
 from seanav_jax.config import TrainConfig
-from seanav_jax.io.checkpoint import CHECKPOINT_DIR, atomic_write_bytes, latest_checkpoint, load_checkpoint, save_checkpoint
+from seanav_jax.io.checkpoint import (CHECKPOINT_DIR, atomic_write_bytes, latest_checkpoint, load_checkpoint,
+                                      remove_stale_temp_files, save_checkpoint)
 from seanav_jax.io.metrics import METRICS_FILE, TB_DIR, MetricsLogger
-from seanav_jax.ppo.train import Trainer, TrainState, make_train
+from seanav_jax.ppo.train import NONFINITE, Trainer, TrainState, make_train
 
 CONFIG_FILE = "config.json"
 RUN_FILES = (CONFIG_FILE, METRICS_FILE, CHECKPOINT_DIR, TB_DIR)
@@ -90,17 +98,69 @@ class DivergenceError(RuntimeError):
     """Training produced NaN or Inf; the message names the quantity, update and seed."""
 
 
+class TrainingInterrupted(KeyboardInterrupt):
+    """SIGINT or SIGTERM arrived; the chunk in flight was finished and checkpointed."""
+
+    def __init__(self, signum: int, update: int, checkpoint: Path):
+        super().__init__(f"{signal.Signals(signum).name} at update {update}; saved {checkpoint}")
+        self.signum, self.update, self.checkpoint = signum, update, checkpoint
+
+
+@contextlib.contextmanager
+def _signals_deferred_to_chunk_end():
+    """Yield a list that SIGINT/SIGTERM append their number to instead of raising.
+
+    The first SIGINT puts Python's default handler back, so a second one aborts at once.
+    Outside the main thread signals cannot be handled, and nothing changes.
+    """
+    caught: list[int] = []
+    if threading.current_thread() is not threading.main_thread():
+        yield caught
+        return
+
+    def note(signum, frame):
+        caught.append(signum)
+        if signum == signal.SIGINT:
+            signal.signal(signal.SIGINT, signal.default_int_handler)
+
+    previous = {s: signal.signal(s, note) for s in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        yield caught
+    finally:
+        for s, handler in previous.items():
+            signal.signal(s, handler)
+
+
 def _check_finite(metrics: dict, first_update: int, run_dir: Path) -> None:
     """Stop before logging or checkpointing a chunk in which an update went non-finite."""
-    bad = np.asarray(metrics.get("ppo/nonfinite", 0.0)) > 0
-    if not np.any(bad):
+    code = np.asarray(metrics.get("ppo/nonfinite", 0.0))
+    if not np.any(code > 0):
         return
-    seed, i = map(int, np.argwhere(bad)[0])
-    what = [k for k in ("loss/total", "ppo/grad_norm") if not np.isfinite(np.asarray(metrics[k])[seed, i])]
+    seed, i = map(int, np.argwhere(code > 0)[0])
+    what = NONFINITE[int(code[seed, i])]
+    inputs = sorted(k for k, v in metrics.items()
+                    if k.startswith(("reward/", "env/")) and not np.isfinite(np.asarray(v)[seed, i]))
     last = latest_checkpoint(run_dir)
     raise DivergenceError(
-        f"non-finite {' and '.join(what) or 'parameters'} at update {first_update + i + 1} (seed {seed}); "
-        f"nothing of this chunk was saved; last good checkpoint: {last if last else 'none'}")
+        f"non-finite {what} at update {first_update + i + 1} (seed {seed})"
+        + (f", after non-finite rollout metrics {', '.join(inputs)}" if inputs else "")
+        + f"; nothing of this chunk was saved; last good checkpoint: {last if last else 'none'}")
+
+
+def _resume_state(run_dir: Path, like, log) -> TrainState | None:
+    """The latest good checkpoint of run_dir loaded into ``like`` (None if there is none);
+    names every newer checkpoint it had to skip and removes temp files of killed writes."""
+    for tmp in remove_stale_temp_files(run_dir):
+        log(f"removed {tmp.name}, left by a checkpoint write that did not finish")
+    skipped: list = []
+    path = latest_checkpoint(run_dir, skipped)
+    for bad, problem in skipped:
+        log(f"skipping checkpoint {bad}: {problem}")
+    if path is None:
+        log(f"no good checkpoint in {run_dir}; starting at update 0")
+        return None
+    log(f"resuming from {path}")
+    return load_checkpoint(path, like)
 
 
 def run_training(
@@ -140,9 +200,7 @@ def run_training(
 
     state = None
     if resume:
-        path = latest_checkpoint(run_dir)
-        if path is not None:
-            state = load_checkpoint(path, jax.eval_shape(init, keys))
+        state = _resume_state(run_dir, jax.eval_shape(init, keys), tqdm.write)
     if state is None:
         state = init(keys)
     state = _canonical(state)
@@ -160,8 +218,8 @@ def run_training(
         initial=start * trainer.steps_per_update * cfg.seeds,
         unit="step", unit_scale=True, disable=not progress, dynamic_ncols=True,
     )
-    done_chunks = 0
-    with MetricsLogger(run_dir, tensorboard=tensorboard) as logger:
+    done_chunks, dt = 0, 0.0
+    with _signals_deferred_to_chunk_end() as signals, MetricsLogger(run_dir, tensorboard=tensorboard) as logger:
         logger.truncate(start)
         update = start
         while update < trainer.num_updates:
@@ -177,7 +235,10 @@ def run_training(
             logger.log(_chunk_rows(metrics, update, trainer.steps_per_update, time.time()))
             logger.flush()
             update += chunk
-            save_checkpoint(run_dir, update, state, keep=keep_checkpoints)
+            saved = save_checkpoint(run_dir, update, state, keep=keep_checkpoints)
+            if signals:
+                bar.close()
+                raise TrainingInterrupted(signals[0], update, saved)
             done_chunks += 1
             summ = _summary(metrics)
             bar.update(per_chunk_steps)

@@ -30,13 +30,16 @@ Metrics of one update (scalars per seed):
   loss/{policy,value,entropy,l_reg,l_smth,total}   means over epochs x minibatches
   ppo/{approx_kl,clip_frac,grad_norm}               means over epochs x minibatches (grad norm before clipping)
   ppo/{lr,explained_variance,action_std}            lr at the end of this update; 1 - Var(R - V)/Var(R) of the rollout
-  ppo/nonfinite                                     1 if the loss, gradient norm or any parameter is not finite
+  ppo/nonfinite                                     what went non-finite first, over the update's minibatches:
+                                                    0 nothing, 1 the loss, 2 the gradient, 3 the parameters
+                                                    after an Adam step (names: NONFINITE)
   reward/mean                                       mean reward per env step (unscaled)
   reward/<term>                                     mean of every ``transition.terms`` entry
   env/<key>                                         ``transition.metrics``: keys starting with
                                                     ``episode_`` averaged over steps where an episode
                                                     ended (terminated or truncated; 0 if none ended),
-                                                    the others over all steps
+                                                    keys starting with ``n_`` summed (counts, e.g.
+                                                    env/n_blowups), the others averaged over all steps
   env/episodes                                      number of episodes that ended in the update
 """
 from __future__ import annotations
@@ -57,6 +60,8 @@ from seanav_jax.ppo.gae import gae
 from seanav_jax.ppo.losses import PPOBatch, ppo_loss
 
 EPISODE_PREFIX = "episode_"
+COUNT_PREFIX = "n_"
+NONFINITE = ("nothing", "loss", "gradient", "parameters")  # ppo/nonfinite codes
 
 
 class TrainState(NamedTuple):
@@ -128,10 +133,25 @@ def rollout_metrics(ro: Rollout) -> dict:
         m = m.astype(jnp.float32)
         if name.startswith(EPISODE_PREFIX):
             out[f"env/{name}"] = jnp.sum(m * done) / jnp.maximum(n_done, 1.0)
+        elif name.startswith(COUNT_PREFIX):
+            out[f"env/{name}"] = jnp.sum(m)
         else:
             out[f"env/{name}"] = jnp.mean(m)
     out["env/episodes"] = n_done
     return out
+
+
+def nonfinite_code(loss, grad_norm, params) -> jax.Array:
+    """Index into NONFINITE of the first of (loss, gradient, parameters after the step) that is
+    not finite, in the order one SGD step computes them; 0 if all are finite."""
+    params_ok = jnp.all(jnp.stack([jnp.all(jnp.isfinite(x)) for x in jax.tree.leaves(params)]))
+    return jnp.select([~jnp.isfinite(loss), ~jnp.isfinite(grad_norm), ~params_ok], [1, 2, 3], 0).astype(jnp.int32)
+
+
+def first_nonzero(codes: jax.Array) -> jax.Array:
+    """The first nonzero entry of ``codes`` in row-major order (0 if none)."""
+    flat = codes.reshape(-1)
+    return flat[jnp.argmax(flat != 0)]
 
 
 def make_train(cfg: TrainConfig, env, *, max_traces: int | None = None) -> Trainer:
@@ -198,7 +218,8 @@ def make_train(cfg: TrainConfig, env, *, max_traces: int | None = None) -> Train
             lr = kl_adaptive_lr(lr, pieces["approx_kl"], ppo.desired_kl, ppo.lr_min, ppo.lr_max)
         grads, gnorm = clip_by_global_norm(grads, ppo.max_grad_norm)
         params, opt_state = adam_update(grads, opt_state, params, lr, ppo.adam_b1, ppo.adam_b2, ppo.adam_eps)
-        return (params, opt_state, lr), dict(pieces, grad_norm=gnorm)
+        return (params, opt_state, lr), dict(pieces, grad_norm=gnorm,
+                                             nonfinite=nonfinite_code(pieces["total"], gnorm, params))
 
     def sgd_epochs(params, opt_state, lr, data: PPOBatch, key):
         """ppo.epochs passes of shuffled minibatches over data (batch_size, ...).
@@ -217,7 +238,8 @@ def make_train(cfg: TrainConfig, env, *, max_traces: int | None = None) -> Train
             return lax.scan(sgd_step, carry, (mbs, keys))
 
         (params, opt_state, lr), stats = lax.scan(epoch, (params, opt_state, lr), (perms, loss_keys))
-        return params, opt_state, lr, jax.tree.map(jnp.mean, stats)
+        codes = stats.pop("nonfinite")
+        return params, opt_state, lr, dict(jax.tree.map(jnp.mean, stats), nonfinite=first_nonzero(codes))
 
     def update(ts: TrainState):
         key, k_roll, k_sgd, k_spare = jax.random.split(ts.key, 4)
@@ -250,11 +272,8 @@ def make_train(cfg: TrainConfig, env, *, max_traces: int | None = None) -> Train
             "ppo/action_std": jnp.mean(jnp.exp(networks.policy_log_std(params))),
         })
         metrics.update(rollout_metrics(ro))
-        # 1.0 when this update produced a non-finite loss, gradient, or parameter (the host
-        # loop stops on it and keeps the last good checkpoint).
-        finite_params = jnp.all(jnp.stack([jnp.all(jnp.isfinite(x)) for x in jax.tree.leaves(params)]))
-        metrics["ppo/nonfinite"] = 1.0 - (finite_params & jnp.isfinite(stats["total"])
-                                          & jnp.isfinite(stats["grad_norm"])).astype(jnp.float32)
+        # the host loop stops on a nonzero code and keeps the last good checkpoint
+        metrics["ppo/nonfinite"] = stats["nonfinite"].astype(jnp.float32)
         new = TrainState(
             params=params, opt_state=opt_state, env_state=env_state, key=key,
             update_step=ts.update_step + 1, env_steps=ts.env_steps + batch_size,

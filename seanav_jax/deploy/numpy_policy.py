@@ -1,0 +1,162 @@
+"""SEA-Nav policy inference with NumPy alone (no JAX): the actor of Fig. 2 and the sensor
+histories it expects. ``python -m seanav_jax.experiments.export`` copies this file next to
+the weights it writes (``policy_weights.npz``).
+
+    from seanav_policy import Controller
+    ctrl = Controller.load("policy_weights.npz")
+    ctrl.reset()                        # at the start of every episode
+    while running:                      # every control step, dt = ctrl.policy.dt (20 ms)
+        proprio = ctrl.proprio_frame(gravity_body, lin_vel_body, ang_vel_body)
+        cx, cy, cyaw = ctrl.act(ray_distances_m, proprio, goal_xy_body)
+
+Inputs of ``act`` (robot frame: x forward, y left, z up):
+  ray_distances_m: (31,) raw ray distances in metres over bearings -pi/2 .. pi/2 (right to left);
+  proprio: (12,) = gravity direction (3), previous command (3), linear velocity (3, m/s),
+    angular velocity (3, rad/s);
+  goal_xy_body: (2,) m, the goal relative to the robot.
+It returns the command (cx m/s, cy m/s, cyaw rad/s), saturated to the robot's range.
+
+Timing as in training: proprio frames enter a history every call (50 Hz); ray frames and
+the goal are taken every ``ray_period``-th call (10 Hz), starting with the first call after
+``reset``, and held in between; the first call fills every history slot with its frame.
+Rays are clipped to [ray_min, ray_max] m and log-scaled.
+"""
+import numpy as np
+
+FORMAT = "seanav-numpy-policy/1"
+GOAL_EPS = 1e-6  # m, floor of |goal| in the direction features
+PARTS = ("ray_encoder", "proprio_encoder", "mlp")
+
+
+def elu(x):
+    """ELU with alpha 1."""
+    return np.where(x > 0, x, np.expm1(np.minimum(x, 0)))
+
+
+def mlp(layers, x):
+    """ELU after every (w, b) layer but the last. x: (..., n_in) -> (..., n_out)."""
+    for w, b in layers[:-1]:
+        x = elu(x @ w + b)
+    w, b = layers[-1]
+    return x @ w + b
+
+
+def goal_features(goal):
+    """(..., 2) m -> (..., 3) = (goal / max(|goal|, 1e-6), log1p(|goal|))."""
+    dist = np.sqrt(np.maximum(np.sum(goal * goal, axis=-1, keepdims=True), GOAL_EPS**2))
+    return np.concatenate([goal / dist, np.log1p(dist)], axis=-1)
+
+
+class Policy:
+    """The actor's weights and the sensor settings it was trained with."""
+
+    def __init__(self, arrays):
+        def scalar(k, kind=float):
+            return kind(np.asarray(arrays[k]).reshape(()))
+
+        fmt = str(np.asarray(arrays["format"]))
+        if fmt != FORMAT:
+            raise ValueError(f"weights format {fmt!r}; this module reads {FORMAT!r}")
+        self.layers = {}
+        for part in PARTS:
+            n = scalar(f"actor/{part}/layers", int)
+            self.layers[part] = [(np.asarray(arrays[f"actor/{part}/{i}/w"], np.float32),
+                                  np.asarray(arrays[f"actor/{part}/{i}/b"], np.float32)) for i in range(n)]
+        self.n_rays = scalar("sensor/n_rays", int)
+        self.ray_min, self.ray_max = scalar("sensor/ray_min"), scalar("sensor/ray_max")
+        self.ray_period = scalar("sensor/ray_period", int)
+        self.ray_history = scalar("sensor/ray_history", int)
+        self.proprio_history = scalar("sensor/proprio_history", int)
+        self.use_proprio = scalar("sensor/use_proprio", bool)
+        self.dt = scalar("control/dt")
+        self.command_low = np.asarray(arrays["command/low"], np.float32)
+        self.command_high = np.asarray(arrays["command/high"], np.float32)
+
+    @classmethod
+    def load(cls, path):
+        with np.load(path, allow_pickle=False) as z:
+            return cls({k: z[k] for k in z.files})
+
+    def log_rays(self, distances):
+        """log(clip(d, ray_min, ray_max)) for raw distances (..., R) in metres."""
+        return np.log(np.clip(np.asarray(distances, np.float32), self.ray_min, self.ray_max))
+
+    def mean(self, rays, proprio, goal):
+        """The policy's mean command (..., 3) from stacked observations, newest frame last:
+        rays (..., H_rho, R) log-scaled, proprio (..., H_i, 12), goal (..., 2) m."""
+        rays, proprio, goal = (np.asarray(a, np.float32) for a in (rays, proprio, goal))
+        flat = lambda x: x.reshape(x.shape[:-2] + (x.shape[-2] * x.shape[-1],))
+        z_rho = mlp(self.layers["ray_encoder"], flat(rays))
+        z_i = mlp(self.layers["proprio_encoder"], flat(proprio))
+        feats = np.concatenate([z_rho, z_i, rays[..., -1, :], proprio[..., -1, :], goal_features(goal)], axis=-1)
+        return mlp(self.layers["mlp"], feats)
+
+    def saturate(self, command):
+        """The command the robot executes: clipped to [command_low, command_high]."""
+        return np.clip(command, self.command_low, self.command_high)
+
+
+class RingBuffer:
+    """The last H frames of D values; ``ordered()`` returns them oldest first, (H, D)."""
+
+    def __init__(self, frames, size):
+        self.data = np.zeros((frames, size), np.float32)
+        self.next = 0  # slot the next frame overwrites (the oldest one)
+
+    def fill(self, frame):
+        self.data[:] = frame
+        self.next = 0
+
+    def push(self, frame):
+        self.data[self.next] = frame
+        self.next = (self.next + 1) % self.data.shape[0]
+
+    def ordered(self):
+        return self.data[(self.next + np.arange(self.data.shape[0])) % self.data.shape[0]]
+
+
+class Controller:
+    """The policy with its own ray, proprio and goal histories; call ``act`` every dt."""
+
+    def __init__(self, policy):
+        self.policy = policy
+        self.rays = RingBuffer(policy.ray_history, policy.n_rays)
+        self.proprio = RingBuffer(policy.proprio_history, 12)
+        self.reset()
+
+    @classmethod
+    def load(cls, path):
+        return cls(Policy.load(path))
+
+    def reset(self):
+        """Start a new episode: the next ``act`` fills the histories; previous command zero."""
+        self.calls = 0
+        self.goal = np.zeros(2, np.float32)
+        self.last_command = np.zeros(3, np.float32)
+
+    def proprio_frame(self, gravity, lin_vel, ang_vel):
+        """The 12-d frame from gravity (3), linear (3, m/s) and angular velocity (3, rad/s),
+        with this controller's previous (saturated) command."""
+        return np.concatenate([np.asarray(gravity, np.float32), self.last_command,
+                               np.asarray(lin_vel, np.float32), np.asarray(ang_vel, np.float32)])
+
+    def observation(self):
+        """The stacked observation the policy sees now: rays (H_rho, R), proprio (H_i, 12), goal (2,)."""
+        return self.rays.ordered(), self.proprio.ordered(), self.goal.copy()
+
+    def act(self, ray_distances, proprio, goal):
+        """Update the histories with this step's inputs; return the command (3,)."""
+        p = self.policy
+        frame = np.asarray(proprio, np.float32) if p.use_proprio else np.zeros(12, np.float32)
+        if self.calls == 0:
+            self.rays.fill(p.log_rays(ray_distances))
+            self.proprio.fill(frame)
+            self.goal = np.asarray(goal, np.float32).copy()
+        else:
+            self.proprio.push(frame)
+            if self.calls % p.ray_period == 0:
+                self.rays.push(p.log_rays(ray_distances))
+                self.goal = np.asarray(goal, np.float32).copy()
+        self.calls += 1
+        self.last_command = p.saturate(p.mean(*self.observation())).astype(np.float32)
+        return self.last_command.copy()

@@ -1,0 +1,38 @@
+"""A plain env rollout under a policy's mean, shared by tests that compare against the env
+(test_record, test_export); cached so that one pytest process compiles it once."""
+import functools
+
+import jax
+import jax.numpy as jnp
+
+from seanav_jax.envs.base import BaseNavEnv
+from seanav_jax.ppo.networks import policy_mean
+
+STEPS = 75  # control steps of every rollout (1.5 s at 50 Hz)
+
+
+@functools.lru_cache(maxsize=2)
+def _compiled(env_cfg):
+    env = BaseNavEnv(env_cfg)
+
+    def roll(params, key, scene, trial):
+        s0 = env.reset_to(key, scene, trial)
+
+        def body(s, _):
+            action = policy_mean(params, s.obs)
+            s2, _ = env.physics_step(s, action)
+            return s2, (s2.data.qpos, s2.obs, s2.prev_action, action)
+
+        _, (qpos, obs, command, action) = jax.lax.scan(body, s0, None, length=STEPS)
+        cat = lambda a, b: jnp.concatenate([a[None], b])
+        return {"qpos": cat(s0.data.qpos, qpos), "obs": jax.tree.map(cat, s0.obs, obs),
+                "command": command, "action": action}
+
+    return jax.jit(roll)
+
+
+def env_rollout(env_cfg, params, key, scene, trial) -> dict:
+    """STEPS steps of ``BaseNavEnv(env_cfg)`` from ``reset_to(key, scene, trial)`` under the
+    mean of ``params`` (one seed). Returns numpy: qpos (STEPS + 1, 3) and obs (leaves
+    (STEPS + 1, ...)) from the reset on, command (saturated) and action (STEPS, 3)."""
+    return jax.device_get(_compiled(env_cfg)(params, key, scene, trial))
