@@ -155,6 +155,8 @@ def test_bad_meshes_get_a_one_line_error_naming_the_problem(tmp_path):
     _box((4.0, 4.0, 0.1), (0.0, 0.0, 0.05)).export(flat)
     assert "nothing rises to the rays' height" in _error(flat)
     assert "file not found" in _error(tmp_path / "missing.ply")
+    (tmp_path / "folder.obj").mkdir()
+    assert "is a directory; give a mesh file" in _error(tmp_path / "folder.obj")
     crowd = tmp_path / "crowd.ply"
     pillars = []
     for i in range(9):

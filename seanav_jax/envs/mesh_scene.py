@@ -105,6 +105,8 @@ def read_mesh(path):
     path = os.fspath(path)
     if not os.path.exists(path):
         _fail(path, "file not found")
+    if os.path.isdir(path):
+        _fail(path, "is a directory; give a mesh file")
     ext = os.path.splitext(path)[1].lower()
     if ext not in MESH_EXTENSIONS:
         _fail(path, f"not a mesh file by its extension; valid: {', '.join(MESH_EXTENSIONS)}")
