@@ -52,8 +52,9 @@ def _page_data(html_text):
 
 
 def _screenshot(page, png, frame=None):
-    if CHROMIUM is None:  # CI installs it (.ci/run), so there a missing browser fails instead of skipping
-        (pytest.fail if os.environ.get("CI") else pytest.skip)("chromium is not installed (apt-get install chromium)")
+    if CHROMIUM is None:  # .ci/run installs it: in CI a missing browser fails, unless that install failed
+        fail = os.environ.get("CI") and not os.environ.get("SEANAV_CHROMIUM_UNAVAILABLE")
+        (pytest.fail if fail else pytest.skip)("chromium is not installed and could not be (apt-get install chromium)")
     url = page.resolve().as_uri() + (f"#t={frame}" if frame is not None else "")
     proc = subprocess.run([CHROMIUM, "--headless", "--no-sandbox", "--disable-gpu", "--hide-scrollbars",
                            "--force-device-scale-factor=1", "--force-color-profile=srgb",
