@@ -13,6 +13,7 @@ from dataclasses import dataclass, field
 TERMINATIONS = ("goal_dwell", "immediate", "fixed_timeout")
 TIERS = ("base", "legged")  # dynamics tiers (DESIGN.md); EnvConfig.tier
 LR_SCHEDULES = ("linear", "adaptive")
+CLEAR_TIES = ("heading", "first")  # RewardConfig.clear_tie
 
 
 @dataclass(frozen=True)
@@ -92,6 +93,13 @@ class RewardConfig:
     # OPEN: w in Eq. 1. We use v_sigma, the largest value of the far branch, so arriving
     # at the goal never lowers the directional reward.
     w: float = 0.5
+    # OPEN: i* = argmax of the rays is ambiguous wherever several rays reach the 5 m cap.
+    # "heading": rays within clear_tie_tol m of the longest tie, and the one nearest the
+    # heading wins (free space ahead pays for driving on). "first" is plain argmax: the first
+    # capped ray, the rightmost, so r_clear paid for turning right in open space. Every run
+    # before 2026-12-13 trained with "first", the shipped seanav_base included.
+    clear_tie: str = "heading"
+    clear_tie_tol: float = 0.05  # m
     d_stuck: float = 0.2  # m, Table 6
     # OPEN: "past 10 steps". At 50 Hz 10 steps are 0.2 s and the 0.2 m threshold would flag
     # any motion slower than 1 m/s, so the position history is sampled at the 10 Hz
@@ -113,6 +121,10 @@ class RewardConfig:
     abs_window: float = 2.0  # s, the soft term's window; the tight term uses half of it
     # OPEN: ABS divides by 4.5 m/s, its Go1's top speed; ours saturates at cx = 2 m/s.
     abs_v_max: float = 2.0
+
+    def __post_init__(self):
+        if self.clear_tie not in CLEAR_TIES:
+            raise ValueError(f"clear_tie={self.clear_tie!r}; valid: {', '.join(CLEAR_TIES)}")
 
 
 @dataclass(frozen=True)

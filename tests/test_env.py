@@ -234,3 +234,16 @@ def test_refresh_spares_redraws_used_spares_first():
     stepped, _ = jax.jit(jax.vmap(env.step))(new._replace(step=jnp.full(8, env.episode_steps - 1)), jnp.zeros((8, 3)))
     assert not np.asarray(stepped.spare_fresh).any()
     np.testing.assert_array_equal(stepped.goal, new.spare_trial.goal)
+
+
+@pytest.mark.parametrize("tie, expected", [("heading", 6.0 * 0.5 * 0.02), ("first", 0.0)])
+def test_open_space_r_clear_pays_for_driving_ahead(tie, expected):
+    # No obstacle within the 5 m ray range: every ray is capped. The "heading" tie-break takes
+    # the ray straight ahead (r_clear = weight * v_sigma * dt); plain argmax took the rightmost
+    # ray, perpendicular to the heading, and paid nothing.
+    c = _env(**{"reward.clear_tie": tie})
+    ob = empty_obstacles(8)
+    scene = Scene(ob, jnp.array([20.0, 20.0]), jnp.zeros(2))
+    s = c[1](jax.random.PRNGKey(0), scene, Trial(jnp.zeros(3), jnp.array([0.0, 15.0])))
+    _, _, trs = _run(c, s, [0.5, 0.0, 0.0], 60)
+    np.testing.assert_allclose(float(trs.terms["r_clear"][-1]), expected, atol=2e-3)

@@ -84,3 +84,31 @@ def test_disable_terms_zeroes_weight_and_rejects_unknown():
     assert float(out["r_stuck"]) == 0.0 and float(out["r_guide"]) == 0.0
     with pytest.raises(ValueError, match="valid: r_clear"):
         disable_terms(RewardConfig(), ["r_nope"])
+
+
+def _fan(n=31):
+    ang = jnp.linspace(-jnp.pi / 2, jnp.pi / 2, n)
+    return ang, jnp.stack([jnp.cos(ang), jnp.sin(ang)], -1)
+
+
+def test_clear_direction_ties_go_to_the_heading():
+    from seanav_jax.envs.sensors import clear_direction
+    ang, dirs = _fan()
+    fwd = jnp.array([1.0, 0.0])
+    # open space: every ray capped at 5 m -> straight ahead (plain argmax would give ray 0, -90 deg)
+    np.testing.assert_allclose(clear_direction(jnp.full(31, 5.0), dirs, fwd), [1.0, 0.0], atol=1e-6)
+    # blocked ahead (rays 10..20 at 1 m), free to both sides: the free ray nearest the heading,
+    # ray 9 at -36 deg or ray 21 at +36 deg (equally near the heading)
+    d = jnp.full(31, 5.0).at[10:21].set(1.0)
+    got = clear_direction(d, dirs, fwd)
+    assert min(float(jnp.abs(got - dirs[i]).max()) for i in (9, 21)) < 1e-6
+    # one longest ray wins whatever the heading; a near-tie within 5 cm still counts as a tie
+    d = jnp.full(31, 2.0).at[3].set(4.0)
+    np.testing.assert_allclose(clear_direction(d, dirs, fwd), dirs[3], atol=1e-6)
+    d = d.at[14].set(3.97)
+    np.testing.assert_allclose(clear_direction(d, dirs, fwd), dirs[14], atol=1e-6)
+
+
+def test_clear_tie_is_validated():
+    with pytest.raises(ValueError, match="clear_tie"):
+        RewardConfig(clear_tie="last")

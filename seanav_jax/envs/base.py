@@ -289,6 +289,12 @@ class BaseNavEnv:
         collision = collision_expanded if self.cfg.body.expansion else depth > 0.0
         return dist, dirs, depth, collision_expanded, collision
 
+    def _clear_dir(self, dist: jax.Array, dirs: jax.Array, forward: jax.Array) -> jax.Array:
+        """r_clear's longest-ray direction (2,) from ray distances (R,) and directions (R, 2)."""
+        if self.cfg.reward.clear_tie == "first":
+            return dirs[jnp.argmax(dist)]
+        return sensors.clear_direction(dist, dirs, forward, self.cfg.reward.clear_tie_tol)
+
     def _first_obs(self, key: jax.Array, scene: Scene, start: jax.Array, goal: jax.Array,
                    proprio_frame: jax.Array) -> Observation:
         """The observation at reset from pose ``start`` (x, y, yaw): one noisy ray frame and
@@ -368,9 +374,10 @@ class BaseNavEnv:
         dist, dirs, depth, collision_expanded, collision = self._footprint(qpos, scene.obstacles)
         pr = self._progress(state, pos, yaw_rate)
 
+        forward = jnp.stack([jnp.cos(yaw), jnp.sin(yaw)])
         inputs = RewardInputs(
-            vx=v_body[0], vz=jnp.float32(0.0), forward_xy=jnp.stack([jnp.cos(yaw), jnp.sin(yaw)]),
-            clear_dir_xy=dirs[jnp.argmax(dist)], goal_dir_xy=pr.to_goal, goal_dist=pr.goal_dist,
+            vx=v_body[0], vz=jnp.float32(0.0), forward_xy=forward,
+            clear_dir_xy=self._clear_dir(dist, dirs, forward), goal_dir_xy=pr.to_goal, goal_dist=pr.goal_dist,
             collision=collision, stuck=pr.stuck, mean_yaw_rate=jnp.mean(pr.yaw_rate_hist),
             speed=jnp.linalg.norm(v_body), ang_vel_xy=jnp.zeros(2),
             joint_pos=jnp.zeros(0), joint_pos_prev=jnp.zeros(0),

@@ -259,9 +259,10 @@ class LeggedNavEnv(BaseNavEnv):
         fell = has_fallen(-gravity[2], qpos[2], w.cfg)
         pr = self._progress(state, pos, yaw_rate)
 
+        forward = jnp.stack([jnp.cos(yaw), jnp.sin(yaw)])
         inputs = RewardInputs(
-            vx=lin_vel[0], vz=lin_vel[2], forward_xy=jnp.stack([jnp.cos(yaw), jnp.sin(yaw)]),
-            clear_dir_xy=dirs[jnp.argmax(dist)], goal_dir_xy=pr.to_goal, goal_dist=pr.goal_dist,
+            vx=lin_vel[0], vz=lin_vel[2], forward_xy=forward,
+            clear_dir_xy=self._clear_dir(dist, dirs, forward), goal_dir_xy=pr.to_goal, goal_dist=pr.goal_dist,
             collision=collision, stuck=pr.stuck, mean_yaw_rate=jnp.mean(pr.yaw_rate_hist),
             speed=jnp.linalg.norm(lin_vel[:2]), ang_vel_xy=ang_vel[:2],
             joint_pos=qpos[7:], joint_pos_prev=state.data.qpos[7:],

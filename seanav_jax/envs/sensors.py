@@ -32,3 +32,18 @@ def body_to_world(vec_xy: jax.Array, yaw: jax.Array) -> jax.Array:
     """Rotate body-frame planar vectors (..., 2) into the world frame."""
     c, s = jnp.cos(yaw), jnp.sin(yaw)
     return jnp.stack([c * vec_xy[..., 0] - s * vec_xy[..., 1], s * vec_xy[..., 0] + c * vec_xy[..., 1]], -1)
+
+
+def clear_direction(distances: jax.Array, directions: jax.Array, forward_xy: jax.Array,
+                    tie_tol: float = 0.05) -> jax.Array:
+    """û_{i*}, the direction (2,) of the longest ray, for r_clear (Eq. 1).
+
+    distances: (R,) m, capped at the ray range; directions: (R, 2) world unit vectors;
+    forward_xy: (2,) heading. Rays within ``tie_tol`` m of the longest tie, and the tie goes
+    to the ray nearest the heading. Without this, plain argmax takes the first capped ray,
+    the rightmost one, wherever several rays see free space to the range limit: r_clear then
+    paid for turning right in open space, not for driving on.
+    """
+    longest = distances >= jnp.max(distances) - tie_tol
+    along = jnp.where(longest, directions @ forward_xy, -jnp.inf)
+    return directions[jnp.argmax(along)]
