@@ -158,6 +158,10 @@ class SceneConfig:
     room_size: tuple[float, float] = (6.0, 10.0)  # m, side of the smallest / largest room
     coverage: tuple[float, float] = (0.02, 0.24)  # fraction of the floor, sparsest / densest row
     trap_min_coverage: float = 0.08  # rooms at least this dense also get concave wall traps
+    # OPEN: training obstacles may overlap (< 0, clusters and wide open floor) or keep this gap
+    # (m) from each other and the traps, placed one by one as the evaluation arenas' are
+    # (scenes._separated_obstacles): a floor of evenly spread obstacles and narrow gaps.
+    obstacle_gap: float = -1.0
     start_clearance: float = 0.5  # m, free space around start and goal
     min_goal_distance: float = 2.0  # m, training episodes (evaluation uses 6 m)
     # OPEN: training starts and goals are drawn in the largest free component of the room for

@@ -131,6 +131,8 @@ def training_room(key: jax.Array, scene_cfg: SceneConfig = SceneConfig(), *, n_c
     f32 = jnp.float32
     n_u = 3 + max_traps * 7 + n_free * 7 + 4 * n_candidates + 1
     key, k_goal = jax.random.split(key)
+    if scene_cfg.obstacle_gap >= 0.0:
+        k_goal, k_sep = jax.random.split(k_goal)
     u = jax.random.uniform(key, (n_u,), f32)  # one draw, sliced below: cheap under vmap
     pos = [0]
 
@@ -185,6 +187,11 @@ def training_room(key: jax.Array, scene_cfg: SceneConfig = SceneConfig(), *, n_c
     b_center = between((-1.0, 1.0), n_free, 2) * jnp.maximum(h - reach, 0.0)[:, None]
     b_yaw = jnp.where(circle, 0.0, between((-math.pi, math.pi), n_free))
     b_on = trap_area + jnp.cumsum(area) <= target
+    if scene_cfg.obstacle_gap >= 0.0:
+        b_center, b_half, b_yaw, circle, b_on = _separated_obstacles(
+            k_sep, scene_cfg.obstacle_gap, n_free, h, jnp.maximum(target - trap_area, 0.0), p_box,
+            box_side, pillar_radius, Obstacles(seg_c, seg_h, seg_yaw, jnp.zeros_like(seg_on), seg_on,
+                                               jnp.zeros_like(seg_c)))
 
     w_c, w_h = arena_walls(half_size, t, jnp)
     active = jnp.concatenate([jnp.ones(N_WALLS, bool), seg_on, b_on])
@@ -235,6 +242,45 @@ def training_room(key: jax.Array, scene_cfg: SceneConfig = SceneConfig(), *, n_c
     trial = Trial(start=jnp.concatenate([start_xy, yaw0[None]]).astype(f32), goal=goal.astype(f32))
     scene = Scene(obstacles=obstacles, half_size=half_size.astype(f32), origin=jnp.zeros(2, f32))
     return scene, trial
+
+
+def _separated_obstacles(key: jax.Array, gap: float, n_slots: int, h, budget, p_box, box_side, pillar_radius,
+                         fixed: Obstacles, candidates_per_slot: int = 3):
+    """Boxes and pillars that keep ``gap`` m from each other and from ``fixed`` (the traps),
+    placed one candidate at a time (random sequential adsorption, as the evaluation arenas),
+    until their area reaches ``budget`` m^2 or the ``n_slots`` slots are full.
+
+    A candidate's bounding circle must clear the exact shapes already placed by ``gap``.
+    Returns center (n, 2), half (n, 2), yaw (n,), is_circle (n,), on (n,) for n = n_slots.
+    """
+    f32 = jnp.float32
+    m = candidates_per_slot * n_slots
+    ku = jax.random.uniform(key, (m, 7), f32)
+    circle = ku[:, 0] >= p_box
+    sides = box_side[0] + (box_side[1] - box_side[0]) * ku[:, 1:3]
+    r = pillar_radius[0] + (pillar_radius[1] - pillar_radius[0]) * ku[:, 3]
+    half = jnp.where(circle[:, None], r[:, None] * jnp.ones((1, 2), f32), sides / 2)
+    area = jnp.where(circle, jnp.pi * r * r, sides[:, 0] * sides[:, 1])
+    reach = jnp.where(circle, r, jnp.linalg.norm(half, axis=-1))
+    center = (2.0 * ku[:, 4:6] - 1.0) * jnp.maximum(h - reach, 0.0)[:, None]
+    yaw = jnp.where(circle, 0.0, math.pi * (2.0 * ku[:, 6] - 1.0))
+
+    def place(carry, cand):
+        slots, n, used = carry
+        c, hh, y, circ, a, rr = cand
+        placed = Obstacles(*(jnp.concatenate([f, s]) for f, s in zip(fixed, slots)))
+        fits = geometry.scene_sdf(c, placed) >= rr + gap
+        take = fits & (used + a <= budget) & (n < n_slots)
+        new = (c, hh, y, circ, jnp.bool_(True), jnp.zeros(2, f32))
+        slots = Obstacles(*(jnp.where(take, f.at[n].set(v), f) for f, v in zip(slots, new)))
+        return (slots, n + take, used + jnp.where(take, a, 0.0)), None
+
+    empty = Obstacles(jnp.full((n_slots, 2), PARK_XY, f32), jnp.full((n_slots, 2), 0.1, f32),
+                      jnp.zeros(n_slots, f32), jnp.zeros(n_slots, bool), jnp.zeros(n_slots, bool),
+                      jnp.zeros((n_slots, 2), f32))
+    (slots, _, _), _ = jax.lax.scan(place, (empty, jnp.int32(0), jnp.float32(0.0)),
+                                    (center, half, yaw, circle, area, reach))
+    return slots.center, slots.half, slots.yaw, slots.is_circle, slots.active
 
 
 # --------------------------------------------------------------------------- evaluation arenas
