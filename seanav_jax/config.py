@@ -139,11 +139,18 @@ class RandomizationConfig:
     cmd_noise: bool = True
     cmd_lin_noise: float = 0.2  # m/s, fresh each control step
     cmd_ang_noise: float = 0.3  # rad/s
+    # Not in Table 5: the share of rays that return nothing (read ray_max) per refresh, for a
+    # sparse onboard lidar (`evaluate --ray-dropout`). Independent of obs_noise; 0 in training.
+    ray_dropout: float = 0.0
     dynamics: bool = True
     # Table 5 prints U(-0.2, 1.25) for the friction factor; a negative friction is not
     # physical, so we read it as U(0.2, 1.25).
     friction_range: tuple[float, float] = (0.2, 1.25)
     mass_delta: float = 1.5  # kg, U(-1.5, 1.5)
+
+    def __post_init__(self):
+        if not 0.0 <= self.ray_dropout < 1.0:
+            raise ValueError(f"ray_dropout={self.ray_dropout!r}; valid: [0, 1)")
 
 
 @dataclass(frozen=True)

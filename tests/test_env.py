@@ -247,3 +247,25 @@ def test_open_space_r_clear_pays_for_driving_ahead(tie, expected):
     s = c[1](jax.random.PRNGKey(0), scene, Trial(jnp.zeros(3), jnp.array([0.0, 15.0])))
     _, _, trs = _run(c, s, [0.5, 0.0, 0.0], 60)
     np.testing.assert_allclose(float(trs.terms["r_clear"][-1]), expected, atol=2e-3)
+
+
+def test_ray_dropout_reads_the_range_at_the_set_rate():
+    cfg = RandomizationConfig(ray_dropout=0.3)
+    d = jnp.full((4000, 31), 1.0)
+    out = randomization.drop_rays(jax.random.PRNGKey(0), d, 5.0, cfg)
+    dropped = np.asarray(out == 5.0)
+    assert np.all((out == 1.0) | dropped)
+    assert abs(dropped.mean() - 0.3) < 0.01  # 124k Bernoulli(0.3) draws: std 0.0013
+    assert randomization.drop_rays(jax.random.PRNGKey(0), d, 5.0, RandomizationConfig()) is d
+    with pytest.raises(ValueError, match="ray_dropout"):
+        RandomizationConfig(ray_dropout=1.0)
+
+
+def test_ray_dropout_in_the_observation():
+    # a wall 1 m ahead fills the forward rays; with dropout some of them read log(5 m)
+    c = _env(**{"randomization.ray_dropout": 0.5})
+    scene = _scene([(1.5, 0.0, 0.05, 4.0)])
+    s = c[1](jax.random.PRNGKey(1), scene, Trial(jnp.zeros(3), jnp.array([-4.0, 0.0])))
+    rays = np.exp(np.asarray(s.obs.rays[-1]))
+    ahead = rays[10:21]
+    assert np.any(ahead > 4.99) and np.any(ahead < 1.7)

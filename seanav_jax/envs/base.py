@@ -295,13 +295,20 @@ class BaseNavEnv:
             return dirs[jnp.argmax(dist)]
         return sensors.clear_direction(dist, dirs, forward, self.cfg.reward.clear_tie_tol)
 
+    def _ray_frame(self, key: jax.Array, dist: jax.Array) -> jax.Array:
+        """One observed ray frame (R,): noisy, sparse (``ray_dropout``), clipped and log-scaled."""
+        cfg = self.cfg
+        noisy = dist + randomization.ray_noise(key, cfg.sensor.n_rays, cfg.randomization)
+        noisy = randomization.drop_rays(jax.random.fold_in(key, 1), noisy, cfg.sensor.ray_max, cfg.randomization)
+        return sensors.log_rays(noisy, cfg.sensor)
+
     def _first_obs(self, key: jax.Array, scene: Scene, start: jax.Array, goal: jax.Array,
                    proprio_frame: jax.Array) -> Observation:
         """The observation at reset from pose ``start`` (x, y, yaw): one noisy ray frame and
         ``proprio_frame`` repeated over their histories, and the body-frame goal."""
         cfg = self.cfg
         dist, _ = self._rays(start, scene.obstacles)
-        ray_frame = sensors.log_rays(dist + randomization.ray_noise(key, cfg.sensor.n_rays, cfg.randomization), cfg.sensor)
+        ray_frame = self._ray_frame(key, dist)
         return Observation(
             rays=jnp.tile(ray_frame, (cfg.sensor.ray_history, 1)),
             proprio=jnp.tile(proprio_frame, (cfg.sensor.proprio_history, 1)),
@@ -342,7 +349,7 @@ class BaseNavEnv:
         ``sensor.ray_period`` steps, ``proprio_frame`` pushed every step."""
         cfg = self.cfg
         refresh = pr.step % cfg.sensor.ray_period == 0
-        ray_frame = sensors.log_rays(dist + randomization.ray_noise(key, cfg.sensor.n_rays, cfg.randomization), cfg.sensor)
+        ray_frame = self._ray_frame(key, dist)
         return Observation(
             rays=jnp.where(refresh, sensors.push_history(state.obs.rays, ray_frame), state.obs.rays),
             proprio=sensors.push_history(state.obs.proprio, proprio_frame),

@@ -53,3 +53,11 @@ def ray_noise(key, n_rays: int, cfg: RandomizationConfig) -> jax.Array:
     if not cfg.obs_noise:
         return jnp.zeros(n_rays)
     return jax.random.uniform(key, (n_rays,), minval=-cfg.ray_noise, maxval=cfg.ray_noise)
+
+
+def drop_rays(key, distances: jax.Array, max_range: float, cfg: RandomizationConfig) -> jax.Array:
+    """A sparse lidar: each ray (..., R) m misses with probability ``cfg.ray_dropout`` and then
+    reads ``max_range`` (no return). Off (distances unchanged, no key used) at 0."""
+    if cfg.ray_dropout <= 0.0:
+        return distances
+    return jnp.where(jax.random.bernoulli(key, cfg.ray_dropout, distances.shape), max_range, distances)

@@ -21,7 +21,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from seanav_jax.config import TIERS, TrainConfig
+from seanav_jax.config import TIERS, TrainConfig, replace
 from seanav_jax.envs.base import BaseNavEnv
 from seanav_jax.envs.legged_nav import WalkerError, make_env, walker_provenance, with_tier
 from seanav_jax.envs.types import Scene, Trial
@@ -230,6 +230,8 @@ def build_parser() -> ArgumentParser:
                    help=f"also write a trajectory plot (Fig. 4) and a velocity plot (Fig. 6) of {PLOT_TRIALS} trials per suite here")
     p.add_argument("--export-scene", default=None, metavar="PATH.json|PATH.glb",
                    help="also write each suite's first arena and trial (seed 0) here; several suites get _<name> appended")
+    p.add_argument("--ray-dropout", type=float, default=0.0, metavar="P",
+                   help="sparse lidar: each ray misses (reads the 5 m range) with probability P per refresh (default 0)")
     p.add_argument("--tier", choices=TIERS, default=None,
                    help="dynamics tier (default: the one the policy was trained on; base for the shipped policy)")
     p.add_argument("--loco-policy", default=None, metavar="PATH",
@@ -241,6 +243,8 @@ def main(argv=None) -> int:
     args = build_parser().parse_args(argv)
     if args.trials < 1 or args.seeds < 1 or args.horizon <= 0:
         fail("--trials and --seeds must be >= 1 and --horizon > 0")
+    if not 0.0 <= args.ray_dropout < 1.0:
+        fail(f"--ray-dropout {args.ray_dropout} is not a probability in [0, 1)")
     names = parse_list(args.difficulty, DIFFICULTY_NAMES, "--difficulty") if args.difficulty else (
         [] if args.scene else list(DIFFICULTY_NAMES))
     out = Path(args.json) if args.json else None
@@ -262,6 +266,8 @@ def main(argv=None) -> int:
     except PolicyFileError as e:
         fail(str(e))
     trained_tier = cfg.env.tier
+    if args.ray_dropout > 0.0:
+        cfg = replace(cfg, **{"env.randomization.ray_dropout": args.ray_dropout})
     try:
         cfg = with_tier(cfg, args.tier, args.loco_policy)
         walker = walker_provenance(cfg.env)
@@ -284,7 +290,7 @@ def main(argv=None) -> int:
         suites[name] = (scenes, trials, stats)
     results = evaluate_policy(params, cfg, suites, seed=args.seed, horizon_s=args.horizon)
     results["provenance"] = provenance(time.time() - t0, policy=str(args.policy), seed=args.seed,
-                                       tier=cfg.env.tier, trained_tier=trained_tier,
+                                       tier=cfg.env.tier, trained_tier=trained_tier, ray_dropout=args.ray_dropout,
                                        **({"walker": walker} if walker else {}))
     print(format_table(results, falls=cfg.env.tier == "legged"))
     if out is not None:
