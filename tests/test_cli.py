@@ -2,9 +2,13 @@
 import json
 import subprocess
 import sys
+from pathlib import Path
 
 import pytest
 from fast_compile import fast_compile_env
+
+# the shipped policy has the paper network, hidden (512, 256, 128); the tiny preset's is (32, 32)
+SHIPPED = str(Path(__file__).resolve().parent.parent / "seanav_jax" / "policies" / "seanav_base.npz")
 
 
 def _run(*args, timeout=600):
@@ -66,6 +70,11 @@ def test_train_smoke_then_refuses_to_overwrite(tmp_path):
     (["--steps", "0"], ["total_steps (--steps) = 0: must be >= 1"]),
     (["--set", "ppo.num_minibatches=3", "--preset", "tiny"], ["not divisible by ppo.num_minibatches = 3"]),
     (["--minutes", "-1"], ["--minutes -1.0: must be > 0"]),
+    # the first leaf in tree order (actor/log_std (3,) fits) whose shape differs
+    (["--preset", "tiny", "--init-policy", SHIPPED], ["--init-policy", "'actor/mlp/0/b' has shape (512,) in the file",
+                                                      "needs (32,)"]),
+    (["--preset", "tiny", "--init-policy", "/nonexistent/p.npz"], ["does not exist"]),
+    (["--resume", "/nonexistent/run", "--init-policy", SHIPPED], ["drop --init-policy"]),
 ])
 def test_train_bad_input(args, needles, tmp_path):
     _one_line_error(_run("seanav_jax.experiments.train", "--run-dir", str(tmp_path / "r"), *args), *needles)

@@ -18,8 +18,9 @@ from seanav_jax.envs.types import Observation
 from seanav_jax.io.checkpoint import (latest_checkpoint, list_checkpoints, load_checkpoint, save_checkpoint,
                                       verify_checkpoint)
 from seanav_jax.io.metrics import MetricsLogger, read_metrics
+from seanav_jax.io.policy import load_policy, params_mismatch, save_policy
 from seanav_jax.ppo.loop import run_training
-from seanav_jax.ppo.train import make_train, num_updates_of
+from seanav_jax.ppo.train import make_train, num_updates_of, seed_params
 
 ENV = PointGoalEnv()
 N_UPDATES = 20
@@ -183,6 +184,38 @@ def test_run_length_rounds_up_to_whole_chunks():
     cfg = TrainConfig(total_steps=32 * 16 * 12 + 7, chunk_updates=5, ppo=CFG.ppo)
     assert num_updates_of(cfg) == 15
     assert num_updates_of(TrainConfig(total_steps=1, chunk_updates=4, ppo=CFG.ppo)) == 4
+
+
+# ----------------------------------------------------------------------------- init from a policy file
+
+
+def test_init_from_policy_file_takes_seed_i_mod_s(trainer, tmp_path):
+    """A 2-seed policy file into a 3-seed run: run seed i holds the file's seed i mod 2 (0, 1, 0),
+    leaf by leaf, log_std included; Adam state, env state and key are a fresh init's."""
+    like = jax.eval_shape(trainer.init, jax.random.PRNGKey(0)).params
+    rng = np.random.default_rng(3)
+    made_up = jax.tree.map(lambda s: rng.normal(size=(2,) + s.shape).astype(np.float32), like)
+    # the file's config declares PointGoalEnv's observation sizes, so load_policy rebuilds the same tree
+    file_cfg = replace(CFG, **{"env.sensor.n_rays": 8, "env.sensor.ray_history": 2, "env.sensor.proprio_history": 3})
+    path = save_policy(tmp_path / "p.npz", made_up, file_cfg, {})
+    params, _, _ = load_policy(path)
+    assert params_mismatch(params, like) is None
+    keys = jax.random.split(jax.random.PRNGKey(0), 3)
+    state = trainer.init_seeds(keys, seed_params(params, 3))
+    fresh = trainer.init_seeds(keys)
+    with np.load(path) as z:
+        for p, leaf in jax.tree_util.tree_flatten_with_path(state.params)[0]:
+            name = "/".join(str(getattr(k, "key", getattr(k, "idx", k))) for k in p)
+            for i, j in enumerate((0, 1, 0)):
+                np.testing.assert_array_equal(np.asarray(leaf[i]), z[name][j], err_msg=f"{name} seed {i}")
+        np.testing.assert_array_equal(np.asarray(state.params["actor"]["log_std"][2]), z["actor/log_std"][0])
+    assert not np.array_equal(state.params["actor"]["mlp"][0]["w"], fresh.params["actor"]["mlp"][0]["w"])
+    assert tree_equal(state.env_state, fresh.env_state) and tree_equal(state.key, fresh.key)
+    assert int(np.max(state.opt_state.count)) == 0
+    assert all(not np.any(np.asarray(x)) for x in jax.tree.leaves((state.opt_state.mu, state.opt_state.nu)))
+    with pytest.raises(ValueError, match="resume=True or init_params"):  # refused before the run dir is made
+        run_training(CFG, ENV, tmp_path / "r", trainer=trainer, resume=True, init_params=seed_params(params, 2))
+    assert not (tmp_path / "r").exists()
 
 
 # ----------------------------------------------------------------------------- io

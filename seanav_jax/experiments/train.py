@@ -1,15 +1,19 @@
 """Train SEA-Nav (what ``make train`` runs).
 
     python -m seanav_jax.experiments.train [--preset paper|cpu|tiny] [--name NAME]
-        [--resume RUN_DIR] [--minutes M [--finish-early]] [--set field.path=value ...] [--disable r_stuck ...]
+        [--resume RUN_DIR | --init-policy PATH] [--minutes M [--finish-early]] [--set field.path=value ...]
+        [--disable r_stuck ...]
 
 Writes runs/<name>/: config.json, metrics.csv, tb/, checkpoints/, and when the run is
 complete (or stopped by --minutes with --finish-early; the provenance then names the
 updates done of those planned) policy.npz (+ provenance), learning_curves.png and eval.json.
 Long runs fit 10-minute pieces: --minutes stops at a chunk boundary, --resume continues bitwise.
+--init-policy starts the actor and critic from a policy file (fine-tuning: run seed i takes
+the file's seed i mod S); its path and sha256 go in wall.json and the provenance.
 """
 from __future__ import annotations
 
+import hashlib
 import json
 import sys
 import time
@@ -20,7 +24,7 @@ import numpy as np
 
 from seanav_jax.config import PRESETS, TIERS, TrainConfig, replace
 from seanav_jax.envs.legged_nav import WalkerError, make_env, walker_provenance, with_tier
-from seanav_jax.experiments.cli import ArgumentParser, fail
+from seanav_jax.experiments.cli import ArgumentParser, fail, load_policy_or_fail
 from seanav_jax.io.provenance import device_name, git_commit, provenance
 
 WALL_FILE = "wall.json"
@@ -77,6 +81,9 @@ def build_parser() -> ArgumentParser:
                    help="dynamics tier: base (planar servo trunk, default) or legged (the Go2 walked by a locomotion policy)")
     p.add_argument("--loco-policy", default=None, metavar="PATH",
                    help="legged tier: the locomotion policy file (default: seanav_jax/policies/go2_locomotion.npz)")
+    p.add_argument("--init-policy", default=None, metavar="PATH",
+                   help="start the actor and critic from this policy file (fine-tuning; its network must be the "
+                        "run's); run seed i takes the file's seed i mod S. Adam state and envs start fresh")
     p.add_argument("--devices", type=int, default=None, metavar="N",
                    help="split the envs over N devices (0: all; default 1); ppo.num_envs is the total. "
                         "Allowed with --resume (the run continues on N devices)")
@@ -126,26 +133,32 @@ def size_problem(cfg: TrainConfig) -> str | None:
 
 
 def read_wall(run_dir: Path) -> dict:
-    """The run's wall-clock record (wall.json): total training seconds and one entry a session."""
+    """The run's wall-clock record (wall.json): total training seconds, one entry a session, and
+    "init_policy" ({"path", "sha256"}) for a run started from a policy file."""
     p = run_dir / WALL_FILE
     return json.loads(p.read_text()) if p.exists() else {"train_wall_s": 0.0, "sessions": []}
 
 
 def train_session(cfg, env, run_dir: Path, trainer, *, resume: bool, overwrite: bool, quiet: bool, seed: int,
-                  minutes: float | None, prog: str, keep_checkpoints: int | None = 3):
+                  minutes: float | None, prog: str, keep_checkpoints: int | None = 3, init_params=None,
+                  init_policy: dict | None = None):
     """One training session of a CLI (train, train_locomotion): ``run_training`` with the
-    session's wall-clock appended to wall.json. Returns (state, None), or (None, exit code)
-    for a divergence (1) or an interruption (128 + signal); a refused run directory is a
-    one-line error (exit 2) and writes nothing."""
+    session's wall-clock appended to wall.json (a fresh run also records there ``init_policy``,
+    the {"path", "sha256"} of the file ``init_params`` came from). Returns (state, None), or
+    (None, exit code) for a divergence (1) or an interruption (128 + signal); a refused run
+    directory is a one-line error (exit 2) and writes nothing."""
     from seanav_jax.ppo.loop import DivergenceError, TrainingInterrupted, run_training
 
     t0 = time.time()
     wall = read_wall(run_dir) if resume else {"train_wall_s": 0.0, "sessions": []}
+    if init_policy is not None and not resume:
+        wall["init_policy"] = init_policy
     record = True  # False when the run directory was refused: nothing is written there
     try:
         deadline = None if minutes is None else t0 + 60.0 * minutes
         state = run_training(cfg, env, run_dir, resume=resume, overwrite=overwrite, progress=not quiet, seed=seed,
-                             deadline=deadline, trainer=trainer, keep_checkpoints=keep_checkpoints)
+                             deadline=deadline, trainer=trainer, keep_checkpoints=keep_checkpoints,
+                             init_params=init_params)
         return state, None
     except (FileExistsError, ValueError) as e:
         record = False
@@ -184,6 +197,8 @@ def finish_run(run_dir: Path, cfg: TrainConfig, state, eval_trials: int | None, 
     }
     if cfg.env.tier == "legged":
         prov["walker"] = walker_provenance(cfg.env)
+    if "init_policy" in wall:
+        prov["init_policy"] = wall["init_policy"]
     save_policy(run_dir / "policy.npz", state.params, cfg, prov)
     (run_dir / "policy.json").write_text(json.dumps(prov, indent=1) + "\n")
     if (run_dir / "metrics.csv").exists():
@@ -220,6 +235,22 @@ def resumed_config(run_dir: Path) -> TrainConfig:
     return cfg
 
 
+def initial_params(path: str, trainer, seeds: int) -> tuple[dict, dict]:
+    """--init-policy: (the file's params for ``seeds`` seeds, leaves (seeds, ...), {"path", "sha256"});
+    one-line error (exit 2) for a bad file or one whose network is not the run's."""
+    from seanav_jax.io.policy import params_mismatch
+    from seanav_jax.ppo.train import seed_params
+
+    params, _, _ = load_policy_or_fail(path)
+    problem = params_mismatch(params, jax.eval_shape(trainer.init, jax.random.PRNGKey(0)).params)
+    if problem:
+        fail(f"--init-policy {path}: {problem}; the file's network (ppo.network, observation sizes) must be the run's")
+    record = {"path": str(path), "sha256": hashlib.sha256(Path(path).read_bytes()).hexdigest()}
+    n = jax.tree.leaves(params)[0].shape[0]
+    print(f"starting from {path} ({n} seed{'s' if n > 1 else ''}; run seed i takes the file's seed i mod {n})")
+    return seed_params(params, seeds), record
+
+
 def main(argv=None) -> int:
     args = build_parser().parse_args(argv)
     if args.distributed:  # before anything touches JAX
@@ -241,6 +272,7 @@ def main(argv=None) -> int:
         changed = [flag for flag, given in (
             ("--preset", args.preset is not None), ("--set", bool(args.set)), ("--disable", bool(args.disable)),
             ("--steps", args.steps is not None), ("--seeds", args.seeds is not None), ("--overwrite", args.overwrite),
+            ("--init-policy", args.init_policy is not None),
         ) if given]
         if changed:
             fail(f"--resume continues a run with its own config.json; drop {', '.join(changed)} "
@@ -270,8 +302,12 @@ def main(argv=None) -> int:
     except WalkerError as e:
         fail(str(e))
     trainer = make_train(cfg, env)
+    init_params, init_policy = None, None
+    if args.init_policy is not None:  # checked before anything is written to the run directory
+        init_params, init_policy = initial_params(args.init_policy, trainer, cfg.seeds)
     state, code = train_session(cfg, env, run_dir, trainer, resume=bool(args.resume), overwrite=args.overwrite,
-                                quiet=args.quiet, seed=args.seed, minutes=args.minutes, prog="train")
+                                quiet=args.quiet, seed=args.seed, minutes=args.minutes, prog="train",
+                                init_params=init_params, init_policy=init_policy)
     if state is None:
         return code
     if trainer.devices > 1:  # the policy and the evaluation need no mesh

@@ -30,6 +30,21 @@ def _key(path) -> str:
     return "/".join(str(getattr(p, "key", getattr(p, "idx", p))) for p in path)
 
 
+def params_mismatch(params, like) -> str | None:
+    """Where seed-stacked ``params`` (leaves (S, ...), e.g. a policy file's) do not fit one seed's
+    params ``like`` (arrays or ShapeDtypeStructs, e.g. ``jax.eval_shape(trainer.init, key).params``):
+    a one-line phrase naming the first leaf whose key or shape differs, or None if all fit."""
+    have = {_key(p): tuple(x.shape[1:]) for p, x in jax.tree_util.tree_flatten_with_path(params)[0]}
+    need = {_key(p): tuple(x.shape) for p, x in jax.tree_util.tree_flatten_with_path(like)[0]}
+    for k, shape in need.items():
+        if k not in have:
+            return f"parameter {k!r} of the run's network (shape {shape}) is not in the file"
+        if have[k] != shape:
+            return f"parameter {k!r} has shape {have[k]} in the file, the run's network needs {shape}"
+    extra = [k for k in have if k not in need]
+    return f"the file's parameter {extra[0]!r} (shape {have[extra[0]]}) is not in the run's network" if extra else None
+
+
 def example_observation(cfg: TrainConfig) -> Observation:
     """A zero observation with the shapes the env of ``cfg`` produces (unbatched)."""
     s = cfg.env.sensor

@@ -190,6 +190,7 @@ def run_training(
     deadline: float | None = None,
     tensorboard: bool = True,
     trainer: Trainer | None = None,
+    init_params: dict | None = None,
 ) -> TrainState:
     """Train ``cfg.seeds`` seeds of ``env`` into ``run_dir``; returns the final seed-batched TrainState.
 
@@ -202,8 +203,12 @@ def run_training(
     deadline: a time.time() by which the call returns: no chunk starts that would end after it,
         judged by the last chunk's duration (at least one chunk runs).
     trainer: a prebuilt ``make_train(cfg, env)`` to reuse its compiled chunk.
+    init_params: params (leaves (cfg.seeds, ...), e.g. ``train.seed_params`` of a policy file's)
+        that the run starts from instead of a fresh initialisation (fine-tuning); not with resume.
     """
     run_dir = Path(run_dir)
+    if resume and init_params is not None:
+        raise ValueError("pass either resume=True or init_params, not both: a resumed run starts from its checkpoint")
     _prepare_run_dir(cfg, run_dir, resume, overwrite)
     trainer = trainer or make_train(cfg, env)
     chunk = trainer.chunk_updates
@@ -214,7 +219,7 @@ def run_training(
     if resume:
         state = _resume_state(run_dir, jax.eval_shape(init, keys), tqdm.write)
     if state is None:
-        state = init(keys)
+        state = init(keys) if init_params is None else init(keys, init_params)
     state = _canonical(state) if trainer.place_state is None else trainer.place_state(state)
     start = int(np.asarray(state.update_step)[0])
     if start % chunk:

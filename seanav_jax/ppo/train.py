@@ -1,8 +1,11 @@
 """PPO as one pure program (PureJaxRL's pattern, with named pytrees).
 
 ``make_train(cfg, env)`` returns a ``Trainer``:
-  init(key) -> TrainState                    one seed
-  init_seeds(keys) -> TrainState             jitted vmap of init over keys (S, 2)
+  init(key, params=None) -> TrainState       one seed; params (one seed's tree), if given,
+                                             replace the fresh initialisation (fine-tuning);
+                                             Adam state, env state and key stay fresh
+  init_seeds(keys[, params]) -> TrainState   jitted vmap of init over keys (S, 2) (and params,
+                                             leaves (S, ...), e.g. ``seed_params``)
   update(state) -> (state, metrics)          one PPO update
   train_chunk(states, n_updates) -> (states, metrics)
       jitted ``lax.scan`` of ``update`` over n_updates (static), vmapped over a leading seed
@@ -195,11 +198,12 @@ def make_train(cfg: TrainConfig, env, *, max_traces: int | None = None) -> Train
     v_reset = jax.vmap(env.reset)
     v_step = jax.vmap(env.step)
 
-    def init(key) -> TrainState:
-        k_params, k_env, k_state = jax.random.split(key, 3)
+    def init(key, params=None) -> TrainState:
+        k_params, k_env, k_state = jax.random.split(key, 3)  # the same split with params given
         env_state = v_reset(jax.random.split(k_env, n_envs))
-        obs_example = jax.tree.map(lambda x: x[0], env_state.obs)
-        params = networks.init_policy(k_params, obs_example, ppo.network, env.action_size)
+        if params is None:
+            obs_example = jax.tree.map(lambda x: x[0], env_state.obs)
+            params = networks.init_policy(k_params, obs_example, ppo.network, env.action_size)
         return TrainState(
             params=params,
             opt_state=adam_init(params),
@@ -358,6 +362,11 @@ def make_train(cfg: TrainConfig, env, *, max_traces: int | None = None) -> Train
 
     return Trainer(init=init, init_seeds=init_seeds, update=update, train_chunk=train_chunk, train=train, **sizes,
                    devices=n_dev, place_state=lambda tree: sharding.place_state(tree, shardings))
+
+
+def seed_params(params, seeds: int):
+    """Seed-stacked params (leaves (S, ...)) -> leaves (seeds, ...): seed i takes seed i mod S."""
+    return jax.tree.map(lambda x: jnp.asarray(x)[jnp.arange(seeds) % x.shape[0]], params)
 
 
 def state_specs() -> TrainState:
