@@ -20,8 +20,12 @@ install: $(VENV)/.installed
 train: install
 	$(PY) -m seanav_jax.experiments.train $(ARGS)
 
+# Two pytest workers (pytest-xdist): the suite is bound by single-threaded XLA compiles, so
+# two processes on the 2-core CI machine take it from ~18 to ~13 min. TEST_WORKERS=0 runs in
+# one process. No GPU memory preallocation, so that two workers can share one GPU.
+TEST_WORKERS ?= 2
 test: install
-	$(PY) -m pytest -q $(ARGS)
+	XLA_PYTHON_CLIENT_PREALLOCATE=false $(PY) -m pytest -q -n $(TEST_WORKERS) $(ARGS)
 
 evaluate: install
 	$(PY) -m seanav_jax.experiments.evaluate $(ARGS)
