@@ -254,3 +254,35 @@ def test_training_room_coverage_budget_and_traps():
     assert trap_slots[dense, :2].all()  # trap 0: base and first arm (U traps add a second arm)
     segs = np.array([_wall_segments(_index(rooms, i)) for i in np.flatnonzero(dense)])
     assert segs.min() >= 2
+
+
+def _placement_clearances(o, first: int):
+    """For each active slot i >= first (placed in slot order): the distance from its centre to
+    the exact shapes of the slots before it (walls excluded) minus its bounding radius (m)."""
+    reach = np.where(o.is_circle, o.half[:, 0], np.linalg.norm(o.half, axis=-1))
+    d = np.asarray(geometry.obstacle_sdf(o.center, o))  # (K, K): centre i to shape j
+    idx = np.arange(K)
+    before = (idx[None, :] < idx[:, None]) & (idx[None, :] >= 4)
+    nearest = np.where(before, d, np.inf).min(-1)
+    keep = np.asarray(o.active) & (idx >= first)
+    return (nearest - reach)[keep]
+
+
+def test_training_room_obstacle_gap_keeps_obstacles_apart():
+    # With obstacle_gap, every box/pillar's bounding circle clears the traps and the obstacles
+    # placed before it by the gap; the overlapping default does not (so the check can fail).
+    gap = 0.05
+    cfg = SceneConfig(grid=(1, 1), coverage=(0.15, 0.15), room_size=(8.0, 8.0), obstacle_gap=gap)
+    keys = jax.random.split(jax.random.PRNGKey(5), 8)
+    sep, _ = _rooms(keys, cfg)
+    lap, _ = _rooms(keys, SceneConfig(grid=(1, 1), coverage=(0.15, 0.15), room_size=(8.0, 8.0)))
+    first = 4 + 9  # after the walls and the trap segments
+    sep_clr = np.concatenate([_placement_clearances(_index(sep, i).obstacles, first) for i in range(8)])
+    lap_clr = np.concatenate([_placement_clearances(_index(lap, i).obstacles, first) for i in range(8)])
+    assert sep_clr.min() >= gap - 1e-4 and lap_clr.min() < 0.0
+    o = sep.obstacles
+    area = jnp.where(o.is_circle, jnp.pi * o.half[..., 0] ** 2, 4 * o.half[..., 0] * o.half[..., 1])
+    summed = np.asarray(jnp.sum(jnp.where(o.active, area, 0.0)[:, first:], -1))
+    assert np.all(summed <= 0.15 * 64.0 + 1e-4) and summed.mean() > 0.5 * 0.15 * 64.0
+    for x, y in zip(jax.tree.leaves(sep), jax.tree.leaves(_rooms(keys, cfg)[0])):  # same keys, same rooms
+        np.testing.assert_array_equal(x, y)
