@@ -405,22 +405,30 @@ class BaseNavEnv:
             dynamics=state.dynamics, collided=collided, reached=reached,
             spare_scene=state.spare_scene, spare_trial=state.spare_trial, spare_fresh=state.spare_fresh, key=k_next,
         )
-        metrics = {
-            "goal_dist": pr.goal_dist,
-            "collision": collision.astype(jnp.float32),
-            "collision_expanded": collision_expanded.astype(jnp.float32),
-            "speed": inputs.speed,
-            "stuck": pr.stuck.astype(jnp.float32),
-            "episode_success": reached.astype(jnp.float32),
-            "episode_collided": collided.astype(jnp.float32),
-            "episode_seconds": pr.step.astype(jnp.float32) * cfg.dt,
-            "n_blowups": blowup.astype(jnp.float32),
-        }
+        metrics = self._task_metrics(pr, collision, collision_expanded, inputs.speed, collided, reached, blowup)
         transition = Transition(
             obs=state.obs, action=jnp.asarray(action, jnp.float32), reward=reward, next_obs=obs,
             terminated=terminated, truncated=truncated, terms=terms, metrics=metrics,
         )
         return new_state, transition
+
+    def _task_metrics(self, pr: "Progress", collision, collision_expanded, speed, collided, reached,
+                      blowup) -> dict[str, jax.Array]:
+        """The per-step metrics both tiers log (float32 scalars): goal distance (m), contact of
+        the scored and the expanded shape, speed (m/s), stuck, the episode's success and
+        collision so far, its age (s), and whether the step blew up."""
+        f32 = lambda x: x.astype(jnp.float32)
+        return {
+            "goal_dist": pr.goal_dist,
+            "collision": f32(collision),
+            "collision_expanded": f32(collision_expanded),
+            "speed": speed,
+            "stuck": f32(pr.stuck),
+            "episode_success": f32(reached),
+            "episode_collided": f32(collided),
+            "episode_seconds": f32(pr.step) * self.cfg.dt,
+            "n_blowups": f32(blowup),
+        }
 
     def step(self, state: EnvState, action: jax.Array) -> tuple[EnvState, Transition]:
         """``physics_step``, then a fresh episode (in the spare room) wherever this one ended

@@ -287,18 +287,10 @@ class LeggedNavEnv(BaseNavEnv):
             spare_scene=state.spare_scene, spare_trial=state.spare_trial, spare_fresh=state.spare_fresh, key=k_next,
         )
         metrics = {
-            "goal_dist": pr.goal_dist,
-            "collision": collision.astype(jnp.float32),
-            "collision_expanded": collision_expanded.astype(jnp.float32),
-            "speed": inputs.speed,
-            "stuck": pr.stuck.astype(jnp.float32),
+            **self._task_metrics(pr, collision, collision_expanded, inputs.speed, collided, reached, blowup),
             "fell": fell.astype(jnp.float32),
             "trunk_height": qpos[2],
-            "episode_success": reached.astype(jnp.float32),
-            "episode_collided": collided.astype(jnp.float32),
             "episode_fell": fell.astype(jnp.float32),
-            "episode_seconds": pr.step.astype(jnp.float32) * cfg.dt,
-            "n_blowups": blowup.astype(jnp.float32),
         }
         transition = Transition(
             obs=state.obs, action=jnp.asarray(action, jnp.float32), reward=reward, next_obs=obs,
