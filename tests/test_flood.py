@@ -63,3 +63,31 @@ def test_training_goals_are_reachable():
     ok = [reachable(jax.tree.map(lambda x: x[i], rooms).obstacles, rooms.half_size[i], trials.start[i, :2],
                     trials.goal[i], radius=0.3, resolution=0.05) for i in range(64)]
     assert np.mean(ok) >= 0.94  # the scene-file reachability, at 0.05 m; 0.78 without goal_reachable
+
+
+def _rooms(n: int):
+    rooms, _ = jax.jit(jax.vmap(scenes.training_room, in_axes=(0, None)), static_argnums=1)(
+        jax.random.split(jax.random.PRNGKey(5), n), SceneConfig())
+    return rooms
+
+
+def test_grid_sdf_equals_scene_sdf():
+    from seanav_jax.envs import geometry
+
+    rooms = _rooms(4)
+    pts = jax.random.uniform(jax.random.PRNGKey(1), (4, 500, 2), minval=-6.0, maxval=6.0)
+    ours = jax.jit(jax.vmap(flood.grid_sdf))(pts, rooms.obstacles)
+    ref = jax.jit(jax.vmap(geometry.scene_sdf))(pts, rooms.obstacles)
+    np.testing.assert_allclose(np.asarray(ours), np.asarray(ref), rtol=0, atol=1e-6)  # fusion moves the last bit
+    assert np.any(np.asarray(ref) < 0) and np.any(np.asarray(ref) > 1)  # points inside and far from obstacles
+
+
+def test_free_space_grid_needs_no_cell_by_obstacle_table():
+    """Vmapped over envs, the grid's scratch memory stays below one (envs, cells, K) float table:
+    the reset of the paper preset's 3 x 1280 envs once needed 16 GiB for it."""
+    envs, n = 256, 64
+    obstacles = _rooms(envs).obstacles
+    grid = jax.jit(jax.vmap(lambda o: flood.free_space_grid(o, 5.0, n, 0.3).size))
+    temp = grid.lower(obstacles).compile().memory_analysis().temp_size_in_bytes
+    table = envs * n * n * obstacles.active.shape[-1] * 4
+    assert temp < table / 4, (temp, table)

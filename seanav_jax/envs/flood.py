@@ -88,13 +88,28 @@ def component_labels(free: jax.Array, max_iters: int) -> jax.Array:
     return label
 
 
+def grid_sdf(points: jax.Array, obstacles: Obstacles) -> jax.Array:
+    """``geometry.scene_sdf`` of points (P, 2) m -> (P,) m, one obstacle at a time.
+
+    The same values (to the last bit of float32, which XLA's fusion may move), but a scan over the K obstacles keeps a running minimum instead of the
+    (P, K) table of every distance: vmapped over the 3 x 1280 training envs at reset, that
+    table of the 64 x 64 grid took 16 GiB.
+    """
+    def nearer(best, obstacle):
+        one = jax.tree.map(lambda x: x[None], obstacle)
+        return jnp.minimum(best, geometry.obstacle_sdf(points, one)[..., 0]), None
+
+    best, _ = lax.scan(nearer, jnp.full(points.shape[:-1], jnp.inf, points.dtype), obstacles)
+    return best
+
+
 def free_space_grid(obstacles: Obstacles, half_extent, n: int, radius: float,
                     max_iters: int | None = None) -> CellGrid:
     """Free cells and their components, for a disc of ``radius`` m, on an n x n grid covering
     [-half_extent, half_extent]^2 m (half_extent may be traced: one grid per room size).
     ``max_iters`` defaults to n rounds, ample with pointer jumping."""
     centers = cell_centers(n, half_extent)
-    sdf = geometry.scene_sdf(centers.reshape(-1, 2), obstacles).reshape(n, n)
+    sdf = grid_sdf(centers.reshape(-1, 2), obstacles).reshape(n, n)
     free = sdf >= radius
     label = component_labels(free, n if max_iters is None else max_iters)
     counts = jax.ops.segment_sum(free.reshape(-1).astype(jnp.int32), label.reshape(-1), num_segments=n * n + 1)
