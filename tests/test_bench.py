@@ -20,7 +20,7 @@ def _positive_finite(x) -> bool:
 def test_bench_cli_runs_every_section_at_tiny_sizes(tmp_path):
     out = tmp_path / "b.json"
     cmd = [sys.executable, "-m", "seanav_jax.experiments.bench", "--preset", "tiny", "--envs", "16",
-           "--only", "env,rollout,train,brax,eval,ttq,scaling", "--devices-list", "1,2", "--unrolls", "1", "--train-updates", "1",
+           "--only", "env,rollout,train,brax,eval,ttq,scaling,cost", "--devices-list", "1,2", "--unrolls", "1", "--train-updates", "1",
            "--eval-trials", "2", "--eval-horizon", "0.2", "--ttq-every", "2", "--ttq-run-dir", str(tmp_path / "ttq"), "--json", str(out)]
     proc = subprocess.run(cmd, capture_output=True, text=True, timeout=900, env=fast_compile_env())
     assert proc.returncode == 0, proc.stderr[-1500:]
@@ -52,6 +52,11 @@ def test_bench_cli_runs_every_section_at_tiny_sizes(tmp_path):
     assert (one["devices"], one["envs_per_device"], one["envs"], one["speedup"], one["efficiency"]) == (1, 16, 16, 1.0, 1.0)
     assert _positive_finite(one["steps_per_s"]) and one["devices_named"] == ["cpu (cpu 0)"] and not one["simulated_devices"]
     assert res["scaling_skipped"]["devices"] == [2]
+    (cost,) = res["cost"]
+    f = cost["flops_per_step"]
+    assert all(_positive_finite(f[k]) for k in ("env", "policy_sample", "values", "sgd"))
+    assert f["learner"] == pytest.approx(f["policy_sample"] + f["values"] + f["sgd"], abs=2)
+    assert cost["share_of_raw_max"] == bench.share_of_raw_bound(cost, res["env"][0])
 
 
 @pytest.mark.parametrize("argv, valid", [
@@ -111,3 +116,32 @@ def test_coarse_pass_takes_every_nth_checkpoint_and_the_last():
     assert bench.coarse_then_fine(3, 5) == [2]
     assert bench.coarse_then_fine(2, 1) == [0, 1]
     assert bench.coarse_then_fine(0, 3) == []
+
+
+def test_xla_flops_counts_a_matmul_by_hand():
+    a, b = jnp.ones((8, 16)), jnp.ones((16, 32))
+    assert bench.xla_flops(jnp.dot, a, b) == 2 * 8 * 16 * 32
+
+
+def test_share_of_raw_bound_by_hand():
+    # env 1e-6 s per step, learner at least 3e-6 s per step: training gets at most a quarter
+    assert bench.share_of_raw_bound({"learner_s_per_step_min": 3e-6}, {"steps_per_s": 1e6}) == 0.25
+
+
+def test_update_cost_counts_at_least_the_networks_matmuls():
+    """Per sample, the actor's sample costs at least 2 x its weights' entries (one dot each), and the
+    SGD epochs at least 3 x (actor + critic) per epoch: the forward dot and the two backward ones."""
+    from seanav_jax.config import PRESETS
+    from seanav_jax.envs.base import BaseNavEnv
+    from seanav_jax.ppo import networks
+
+    c = bench.update_cost(16, "tiny", matmul_n=64)
+    cfg = PRESETS["tiny"]
+    env = BaseNavEnv(cfg.env)
+    obs = jax.tree.map(lambda x: x[0], jax.jit(jax.vmap(env.reset))(jax.random.split(jax.random.PRNGKey(0), 1)).obs)
+    params = networks.init_policy(jax.random.PRNGKey(0), obs, cfg.ppo.network, env.action_size)
+    weights = lambda tree: sum(x.size for x in jax.tree.leaves(tree) if x.ndim == 2)
+    f = c["flops_per_step"]
+    assert f["policy_sample"] >= 2 * weights(params["actor"])
+    assert f["sgd"] >= 3 * cfg.ppo.epochs * 2 * (weights(params["actor"]) + weights(params["critic"]))
+    assert _positive_finite(c["matmul_flops_per_s"]) and c["learner_s_per_step_min"] > 0

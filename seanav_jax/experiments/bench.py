@@ -21,6 +21,10 @@ Sections (``--only``, comma-separated; default: env,rollout,train,brax,eval):
   legged   the env section on the legged tier (``envs/legged_nav.py``: the Go2 in MJX at 250 Hz
            under the walker, rays, rewards, auto-reset), random commands, no navigation policy;
            the walker is ``--loco-policy`` or the shipped one, else a freshly initialised one
+  cost     XLA's count of floating-point operations per env step of each part of an update (env
+           step, policy sample, the two value passes, the SGD epochs) and this device's float32
+           matmul rate; with the env section at the same size, the highest share of raw env
+           throughput that training could reach if the learner's FLOPs ran at that rate
   scaling  data-parallel training (``TrainConfig.devices``): env steps/s of whole PPO updates with
            each of ``--envs`` envs per device, on every count of ``--devices-list`` up to the
            devices JAX sees (the rest are listed as skipped), with the devices named, and the
@@ -47,7 +51,7 @@ from seanav_jax.envs.base import BaseNavEnv
 from seanav_jax.experiments.cli import ArgumentParser, fail, parse_list
 from seanav_jax.io.provenance import device_name, provenance
 
-SECTIONS = ("env", "rollout", "train", "brax", "eval", "ttq", "legged", "scaling")
+SECTIONS = ("env", "rollout", "train", "brax", "eval", "ttq", "legged", "scaling", "cost")
 DEFAULT_SECTIONS = ("env", "rollout", "train", "brax", "eval")
 # Table 1 of the paper, SEA-Nav row: (SR at least, CR at most), in percent.
 PAPER_SEA_NAV = {"easy": (100.0, 0.0), "medium": (97.0, 1.33), "hard": (95.67, 2.33)}
@@ -207,6 +211,80 @@ def train_throughput(n_envs: int, updates: int, preset: str = "paper") -> dict:
 def update_share(rollout: dict, train: dict) -> float:
     """Fraction of one PPO update's time spent outside the rollout (GAE, values, SGD epochs)."""
     return round(1.0 - rollout["unroll_s"] / train["update_s"], 3)
+
+
+# --------------------------------------------------------------------------------------- cost
+
+
+def xla_flops(fn, *args) -> float:
+    """XLA's count of floating-point operations (a dot of (m, k) by (k, n) counts 2 m k n) of
+    one call of ``jax.jit(fn)(*args)``. Loops are counted once, so give it loop-free code."""
+    cost = jax.jit(fn).lower(*args).compile().cost_analysis()
+    cost = cost[0] if isinstance(cost, (list, tuple)) else cost  # a list of one dict in older JAX
+    return float(cost.get("flops", 0.0))
+
+
+def matmul_rate(n: int, reps: int = 10) -> float:
+    """FLOP/s of an (n, n) by (n, n) float32 matmul at JAX's default precision on this device,
+    timed over ``reps`` calls after a warm-up: about the best a dense learner can do here."""
+    a, b = jax.random.normal(jax.random.PRNGKey(0), (2, n, n), jnp.float32)
+    mm = jax.jit(jnp.matmul)
+    out = mm(a, b).block_until_ready()
+    t0 = time.perf_counter()
+    for _ in range(reps):
+        out = mm(a, out)  # chained, so no call can be skipped
+    out.block_until_ready()
+    return 2.0 * n**3 * reps / (time.perf_counter() - t0)
+
+
+def update_cost(n_envs: int, preset: str = "paper", matmul_n: int | None = None) -> dict:
+    """FLOPs per env step of one PPO update's parts, at the preset's geometry with ``n_envs``
+    envs, each lowered loop-free on ``n_envs`` samples (the counts are linear in the batch):
+
+    env: one env step (physics, rays, rewards; its resets included); policy_sample: the actor's
+    sample for that step; values: V(s) and V(s') for GAE; sgd: ``epochs`` passes of the loss
+    gradient (PPO + Eq. 3 + Eq. 4, whose interpolated states cost another actor and critic
+    pass), gradient clipping and Adam, per sample. learner = policy_sample + values + sgd.
+    matmul_flops_per_s: ``matmul_rate(matmul_n)`` (4096 on a GPU, 1024 on a CPU by default).
+    """
+    from seanav_jax.ppo import networks
+    from seanav_jax.ppo.adam import adam_init, adam_update, clip_by_global_norm
+    from seanav_jax.ppo.losses import PPOBatch, ppo_loss
+
+    cfg = bench_config(preset, n_envs)
+    ppo, env = cfg.ppo, BaseNavEnv(cfg.env)
+    states = jax.jit(jax.vmap(env.reset))(jax.random.split(jax.random.PRNGKey(0), n_envs))
+    obs = states.obs
+    params = networks.init_policy(jax.random.PRNGKey(3), jax.tree.map(lambda x: x[0], obs), ppo.network,
+                                  env.action_size)
+    actions = jnp.zeros((n_envs, env.action_size), jnp.float32)
+    batch = PPOBatch(obs=obs, next_obs=obs, action=actions, log_prob=jnp.zeros(n_envs),
+                     value=jnp.zeros(n_envs), advantage=jnp.linspace(-1.0, 1.0, n_envs), ret=jnp.zeros(n_envs))
+
+    def sgd_step(params, opt_state, batch, key):
+        (_, pieces), grads = jax.value_and_grad(ppo_loss, has_aux=True)(params, batch, key, ppo)
+        grads, _ = clip_by_global_norm(grads, ppo.max_grad_norm)
+        return adam_update(grads, opt_state, params, ppo.lr, ppo.adam_b1, ppo.adam_b2, ppo.adam_eps), pieces
+
+    per = {
+        "env": xla_flops(jax.vmap(env.step), states, actions) / n_envs,
+        "policy_sample": xla_flops(networks.action_from_noise, params, obs, actions) / n_envs,
+        "values": 2.0 * xla_flops(networks.value, params, obs) / n_envs,
+        "sgd": ppo.epochs * xla_flops(sgd_step, params, adam_init(params), batch, jax.random.PRNGKey(4)) / n_envs,
+    }
+    per["learner"] = per["policy_sample"] + per["values"] + per["sgd"]
+    matmul_n = matmul_n or (4096 if jax.default_backend() == "gpu" else 1024)
+    rate = matmul_rate(matmul_n)
+    return {"envs": n_envs, "unroll": ppo.unroll, "minibatches": ppo.num_minibatches, "epochs": ppo.epochs,
+            "flops_per_step": {k: round(v) for k, v in per.items()}, "matmul_n": matmul_n,
+            "matmul_flops_per_s": round(rate), "learner_s_per_step_min": per["learner"] / rate}
+
+
+def share_of_raw_bound(cost: dict, env: dict) -> float:
+    """The highest train / raw env throughput if the learner's FLOPs ran at the matmul rate and
+    the env stepped as fast as in the env section: t_env / (t_env + t_learner_min) per step."""
+    t_env = 1.0 / env["steps_per_s"]
+    return round(t_env / (t_env + cost["learner_s_per_step_min"]), 3)
 
 
 # ------------------------------------------------------------------------------------ scaling
@@ -642,7 +720,7 @@ def main(argv=None) -> int:
             fail(str(e))
     t0 = time.time()
     rows = {"device": device_name(), "preset": args.preset, "sections": only, "load_at_start": cpu_load(),
-            "env": [], "rollout": [], "train": [], "brax": [], "ratio": [], "legged": [], "scaling": []}
+            "env": [], "rollout": [], "train": [], "brax": [], "ratio": [], "legged": [], "scaling": [], "cost": []}
     say = lambda text: print(text, flush=True)
 
     def save():  # after every section, so that a run cut short keeps what it measured
@@ -682,6 +760,17 @@ def main(argv=None) -> int:
             say(f"train    {n:>6} envs: {t['steps_per_s']:>12,} steps/s  (compile {t['compile_s']} s"
                 + (f", {100 * t['share_of_raw']:.0f}% of raw" if raw else "")
                 + (f", {100 * t['update_share']:.0f}% of the update outside the rollout" if n in rollout_of else "") + ")")
+            save()
+        if "cost" in only:
+            c = update_cost(n, args.preset)
+            raw = next((e for e in rows["env"] if e["envs"] == n), None)
+            if raw:
+                c["share_of_raw_max"] = share_of_raw_bound(c, raw)
+            rows["cost"].append(c)
+            f = c["flops_per_step"]
+            say(f"cost     {n:>6} envs: {f['learner'] / 1e6:.2f} MFLOP of learner per env step "
+                f"(sgd {f['sgd'] / 1e6:.2f}, env {f['env'] / 1e6:.3f}); matmul {c['matmul_flops_per_s'] / 1e12:.2f} TFLOP/s"
+                + (f"; train could reach at most {100 * c['share_of_raw_max']:.0f}% of raw" if raw else ""))
             save()
     if "scaling" in only:
         skipped = [d for d in device_counts if d > jax.device_count()]
