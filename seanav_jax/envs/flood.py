@@ -91,9 +91,10 @@ def component_labels(free: jax.Array, max_iters: int) -> jax.Array:
 def grid_sdf(points: jax.Array, obstacles: Obstacles) -> jax.Array:
     """``geometry.scene_sdf`` of points (P, 2) m -> (P,) m, one obstacle at a time.
 
-    The same values (to the last bit of float32, which XLA's fusion may move), but a scan over the K obstacles keeps a running minimum instead of the
-    (P, K) table of every distance: vmapped over the 3 x 1280 training envs at reset, that
-    table of the 64 x 64 grid took 16 GiB.
+    The same values (up to the last bit of float32, which XLA's fusion may move). A scan
+    over the K obstacles keeps a running minimum instead of the (P, K) table of every
+    distance: vmapped over the 3 x 1280 training envs at reset, that table for the 64 x 64
+    grid took 16 GiB.
     """
     def nearer(best, obstacle):
         one = jax.tree.map(lambda x: x[None], obstacle)
