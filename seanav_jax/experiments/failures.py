@@ -1,0 +1,185 @@
+"""Why trials fail: the evaluator's trials, with every failure sorted by how it ended.
+
+    python -m seanav_jax.experiments.failures [--policy PATH] [--difficulty hard] [--trials 100]
+        [--seeds 1] [--horizon 20] [--seed 0] [--freeze-s 4] [--near 0.6] [--json OUT]
+
+The trials are ``evaluate``'s (same arenas, same policy seeds, same rollout noise for the same
+--seed), so the SR printed here is evaluate's for those seeds. A failure is a trial that did
+not reach the goal. Each failure is counted as:
+
+  frozen     it moved less than 0.1 m over the last --freeze-s seconds of the horizon;
+  end_near   what the trunk centre's nearest surface at the end is, within --near m: a trap
+             wall (a thin wall segment of the arena's U/L traps), another obstacle (box or
+             pillar), the arena's outer wall, or nothing ("open");
+  collided   it also touched the expanded shape.
+"""
+from __future__ import annotations
+
+import json
+import sys
+import time
+from pathlib import Path
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from seanav_jax.envs.types import Obstacles
+from seanav_jax.experiments.cli import ArgumentParser, fail, load_policy_or_fail, parse_list
+from seanav_jax.io.policy import SHIPPED_POLICY
+from seanav_jax.io.provenance import provenance
+
+PROG = "python -m seanav_jax.experiments.failures"
+END_KINDS = ("trap", "obstacle", "arena_wall", "open")
+TRAP_HALF_THICKNESS = 0.06  # m: trap segments are 0.1 m walls; boxes are at least 0.5 m a side
+SAMPLE_EVERY = 10  # control steps between logged positions
+
+
+def obstacle_kinds(obstacles: Obstacles, n_walls: int) -> np.ndarray:
+    """Per obstacle slot (..., K): 0 trap wall, 1 other obstacle, 2 arena wall, -1 inactive.
+
+    The first ``n_walls`` slots are the arena's outer walls; a thin box elsewhere is a trap
+    segment (half thickness <= TRAP_HALF_THICKNESS m)."""
+    half = np.asarray(obstacles.half)
+    thin = (np.min(half, -1) <= TRAP_HALF_THICKNESS) & ~np.asarray(obstacles.is_circle)
+    kind = np.where(thin, 0, 1)
+    kind[..., :n_walls] = 2
+    return np.where(np.asarray(obstacles.active), kind, -1)
+
+
+def end_kind(sdf: np.ndarray, kinds: np.ndarray, near: float) -> str:
+    """What is nearest, within ``near`` m, to a point whose distance to each obstacle is
+    ``sdf`` (K,) m: one of END_KINDS. Trap walls win over obstacles over the arena wall."""
+    for code, name in enumerate(END_KINDS[:3]):
+        hit = (kinds == code) & (sdf < near)
+        if hit.any():
+            return name
+    return "open"
+
+
+def classify(success, collided, positions, end_sdf, kinds, *, freeze_steps: int, near: float) -> dict:
+    """Counts of one difficulty's failures.
+
+    success, collided: (T,) bool per trial; positions: (T, M, 2) m, logged every
+    SAMPLE_EVERY steps; end_sdf: (T, K) m from the final position to each obstacle;
+    kinds: (T, K) from ``obstacle_kinds``; freeze_steps: logged samples spanning the freeze
+    window. Returns trials, failures, frozen, collided, end_near and frozen_end_near (dicts
+    over END_KINDS).
+    """
+    success, collided = np.asarray(success, bool), np.asarray(collided, bool)
+    moved = np.linalg.norm(positions[:, -1] - positions[:, -1 - freeze_steps], axis=-1)
+    failed = ~success
+    frozen = failed & (moved < 0.1)
+    ends = [end_kind(end_sdf[i], kinds[i], near) for i in range(len(success))]
+    count = lambda mask: {k: int(sum(1 for i, e in enumerate(ends) if mask[i] and e == k)) for k in END_KINDS}
+    return {"trials": int(len(success)), "failures": int(failed.sum()), "frozen": int(frozen.sum()),
+            "collided": int((failed & collided).sum()), "end_near": count(failed), "frozen_end_near": count(frozen)}
+
+
+def failure_runner(cfg, horizon_s: float):
+    """A jitted ``run(params_S, scenes_SN, trials_SN, keys_S)`` -> (TrialOutcome (S, N),
+    positions (S, N, M, 2) every SAMPLE_EVERY steps, final positions (S, N, 2)), the rollout of
+    ``evaluate.make_trial_runner``."""
+    import functools
+
+    from seanav_jax.envs.legged_nav import make_env
+    from seanav_jax.experiments.evaluate import initial_outcome, trial_step
+
+    env = make_env(cfg.env)
+    n_steps = int(round(horizon_s / cfg.env.dt))
+    step_all = jax.vmap(functools.partial(trial_step, env), in_axes=(None, 0, 0, None))
+
+    def one_seed(params, scenes, trials, key):
+        n = trials.goal.shape[0]
+        states = jax.vmap(env.reset_to)(jax.random.split(key, n), scenes, trials)
+        outcome0 = jax.tree.map(lambda x: jnp.broadcast_to(x, (n,)), initial_outcome(horizon_s))
+
+        def body(carry, t):
+            s, outcome = carry
+            s2, outcome, _ = step_all(params, s, outcome, t)
+            return (s2, outcome), s2.data.qpos[:, :2]
+
+        (s, outcome), xy = jax.lax.scan(body, (states, outcome0), jnp.arange(n_steps))
+        return outcome, jnp.swapaxes(xy[SAMPLE_EVERY - 1::SAMPLE_EVERY], 0, 1), s.data.qpos[:, :2]
+
+    return jax.jit(jax.vmap(one_seed))
+
+
+def failure_report(params, cfg, difficulties, trials: int, seeds: int, horizon_s: float, seed: int,
+                   freeze_s: float, near: float) -> dict:
+    """Per difficulty: SR (%) and ``classify``'s counts, summed over the evaluation seeds."""
+    from seanav_jax.envs import geometry
+    from seanav_jax.envs.scenes import N_WALLS
+    from seanav_jax.experiments.evaluate import difficulty_suites
+
+    run = failure_runner(cfg, horizon_s)
+    freeze_steps = max(1, int(round(freeze_s / cfg.env.dt / SAMPLE_EVERY)))
+    n_policy = jax.tree.leaves(params)[0].shape[0]
+    p = jax.tree.map(lambda x: x[jnp.arange(seeds) % n_policy], params)
+    sdf = jax.jit(jax.vmap(jax.vmap(geometry.obstacle_sdf)))
+    out = {}
+    for d in difficulties:
+        scenes, trials_, _ = difficulty_suites(d, trials, seeds, cfg.env.scene)
+        outcome, xy, end = jax.device_get(run(p, scenes, trials_, jax.random.split(jax.random.PRNGKey(seed), seeds)))
+        end_sdf = np.asarray(sdf(jnp.asarray(end), scenes.obstacles))
+        kinds = obstacle_kinds(jax.device_get(scenes.obstacles), N_WALLS)
+        flat = lambda x: np.asarray(x).reshape((-1,) + np.shape(x)[2:])
+        counts = classify(flat(outcome.success), flat(outcome.collided), flat(xy), flat(end_sdf), flat(kinds),
+                          freeze_steps=freeze_steps, near=near)
+        out[d] = {"SR": round(100.0 * float(np.mean(outcome.success)), 2), "seeds": seeds, **counts}
+    return out
+
+
+def format_report(report: dict) -> str:
+    lines = [f"{'':<8}{'SR':>7}{'fail':>6}{'frozen':>8}{'collided':>10}  failures ending near: "
+             + ", ".join(END_KINDS) + "  (frozen ones)"]
+    for d, r in report.items():
+        if d == "provenance":
+            continue
+        near = " / ".join(f"{r['end_near'][k]} ({r['frozen_end_near'][k]})" for k in END_KINDS)
+        lines.append(f"{d:<8}{r['SR']:7.2f}{r['failures']:6d}{r['frozen']:8d}{r['collided']:10d}  {near}")
+    return "\n".join(lines)
+
+
+def build_parser() -> ArgumentParser:
+    p = ArgumentParser(prog=PROG, description=__doc__.split("\n\n")[0])
+    p.add_argument("--policy", default=str(SHIPPED_POLICY), help="policy .npz (default: the shipped policy)")
+    p.add_argument("--difficulty", default="hard", help="comma-separated: easy, medium, hard (default hard)")
+    p.add_argument("--trials", type=int, default=100, help="trials per seed (default 100)")
+    p.add_argument("--seeds", type=int, default=1, help="evaluation seeds (default 1)")
+    p.add_argument("--horizon", type=float, default=20.0, help="seconds per trial (default 20)")
+    p.add_argument("--seed", type=int, default=0, help="PRNG seed of the rollouts' noise (as evaluate's --seed)")
+    p.add_argument("--freeze-s", type=float, default=4.0, help="a failure is frozen if it moved < 0.1 m in its last S s")
+    p.add_argument("--near", type=float, default=0.6, help="m: how close the end must be to count as near something")
+    p.add_argument("--json", default=None, metavar="OUT", help="write the report JSON here")
+    return p
+
+
+def main(argv=None) -> int:
+    from seanav_jax.envs.scenes import DIFFICULTIES
+
+    args = build_parser().parse_args(argv)
+    difficulties = parse_list(args.difficulty, tuple(DIFFICULTIES), "--difficulty")
+    for flag, value in (("--trials", args.trials), ("--seeds", args.seeds)):
+        if value < 1:
+            fail(f"{flag} {value}: must be a positive integer", PROG)
+    for flag, value in (("--horizon", args.horizon), ("--freeze-s", args.freeze_s), ("--near", args.near)):
+        if not (value > 0 and np.isfinite(value)):
+            fail(f"{flag} {value}: must be a positive number of {'m' if flag == '--near' else 's'}", PROG)
+    if args.freeze_s > args.horizon:
+        fail(f"--freeze-s {args.freeze_s} is longer than --horizon {args.horizon}", PROG)
+    params, cfg, _ = load_policy_or_fail(args.policy)
+    t0 = time.time()
+    report = failure_report(params, cfg, difficulties, args.trials, args.seeds, args.horizon, args.seed,
+                            args.freeze_s, args.near)
+    report["provenance"] = {**provenance(time.time() - t0, policy=args.policy), "seed": args.seed,
+                            "freeze_s": args.freeze_s, "near_m": args.near}
+    print(format_report(report))
+    if args.json:
+        Path(args.json).parent.mkdir(parents=True, exist_ok=True)
+        Path(args.json).write_text(json.dumps(report, indent=1) + "\n")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

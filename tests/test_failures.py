@@ -1,0 +1,76 @@
+"""experiments.failures: the sorting of failed trials by hand, and its trials are evaluate's."""
+import jax
+import numpy as np
+import pytest
+
+from seanav_jax.envs.types import Obstacles
+from seanav_jax.experiments import evaluate, failures
+from seanav_jax.io.policy import SHIPPED_POLICY, load_policy
+
+
+def _obstacles():
+    # slots: 4 arena walls, a 0.1 m trap segment, a 0.8 m box, a pillar, an inactive slot
+    half = np.array([[5, 0.05], [5, 0.05], [0.05, 5], [0.05, 5], [1.0, 0.05], [0.4, 0.4], [0.2, 0.2], [0.05, 1.0]])
+    return Obstacles(center=np.zeros((8, 2)), half=half, yaw=np.zeros(8),
+                     is_circle=np.array([0, 0, 0, 0, 0, 0, 1, 0], bool), active=np.array([1] * 7 + [0], bool),
+                     velocity=np.zeros((8, 2)))
+
+
+def test_obstacle_kinds_by_hand():
+    np.testing.assert_array_equal(failures.obstacle_kinds(_obstacles(), n_walls=4), [2, 2, 2, 2, 0, 1, 1, -1])
+
+
+def test_end_kind_prefers_trap_then_obstacle_then_wall():
+    kinds = failures.obstacle_kinds(_obstacles(), n_walls=4)
+    far = np.full(8, 3.0)
+    at = lambda slot, d: np.where(np.arange(8) == slot, d, far)
+    assert failures.end_kind(far, kinds, 0.6) == "open"
+    assert failures.end_kind(at(0, 0.2), kinds, 0.6) == "arena_wall"
+    assert failures.end_kind(np.minimum(at(0, 0.2), at(6, 0.5)), kinds, 0.6) == "obstacle"
+    assert failures.end_kind(np.minimum(at(5, 0.1), at(4, 0.5)), kinds, 0.6) == "trap"
+    assert failures.end_kind(at(7, 0.0), kinds, 0.6) == "open"  # an inactive slot is nothing
+
+
+def test_classify_by_hand():
+    kinds = np.tile(failures.obstacle_kinds(_obstacles(), n_walls=4), (3, 1))
+    still, moving = np.zeros((5, 2)), np.stack([np.arange(5.0), np.zeros(5)], -1)
+    positions = np.stack([moving, still, moving])  # (3 trials, 5 samples, 2)
+    end_sdf = np.full((3, 8), 3.0)
+    end_sdf[1, 4] = 0.3  # trial 1 ends beside the trap wall
+    r = failures.classify([True, False, False], [True, True, False], positions, end_sdf, kinds, freeze_steps=2, near=0.6)
+    assert (r["trials"], r["failures"], r["frozen"], r["collided"]) == (3, 2, 1, 1)
+    assert r["end_near"] == {"trap": 1, "obstacle": 0, "arena_wall": 0, "open": 1}
+    assert r["frozen_end_near"] == {"trap": 1, "obstacle": 0, "arena_wall": 0, "open": 0}
+
+
+def test_its_trials_are_evaluates():
+    """Same arenas, policy seeds and noise: per trial, the outcomes equal evaluate's runner's."""
+    params, cfg, _ = load_policy(SHIPPED_POLICY)
+    scenes, trials, _ = evaluate.difficulty_suites("easy", 4, 2, cfg.env.scene)
+    p = jax.tree.map(lambda x: x[:2], params)
+    keys = jax.random.split(jax.random.PRNGKey(7), 2)
+    ours, xy, end = failures.failure_runner(cfg, 8.0)(p, scenes, trials, keys)
+    ref = evaluate.make_trial_runner(cfg, 8.0)(p, scenes, trials, keys)
+    np.testing.assert_array_equal(np.asarray(ours.success), np.asarray(ref.success))
+    np.testing.assert_array_equal(np.asarray(ours.collided), np.asarray(ref.collided))
+    assert np.asarray(ref.success).any()  # 8 s is long enough for some of the 6 m trials
+    assert xy.shape == (2, 4, 400 // failures.SAMPLE_EVERY, 2)
+    np.testing.assert_array_equal(np.asarray(xy[:, :, -1]), np.asarray(end))  # the last sample is the end
+    report = failures.failure_report(params, cfg, ["easy"], trials=4, seeds=2, horizon_s=8.0, seed=7,
+                                     freeze_s=1.0, near=0.6)["easy"]
+    assert report["SR"] == 100 * float(np.mean(np.asarray(ref.success))) and report["trials"] == 8
+    assert sum(report["end_near"].values()) == report["failures"] >= report["frozen"]
+
+
+@pytest.mark.parametrize("argv, says", [
+    (["--difficulty", "extreme"], "valid: easy, medium, hard"),
+    (["--trials", "0"], "positive integer"),
+    (["--near", "-1"], "positive number"),
+    (["--freeze-s", "30"], "longer than --horizon"),
+    (["--policy", "/nonexistent.npz"], "does not exist"),
+])
+def test_bad_input_is_one_line_and_exit_2(argv, says, capsys):
+    with pytest.raises(SystemExit) as e:
+        failures.main(argv)
+    err = capsys.readouterr().err
+    assert e.value.code == 2 and says in err and err.count("\n") == 1
