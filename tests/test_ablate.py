@@ -115,6 +115,15 @@ def test_train_receives_the_variant(flags, preset):
     assert ablate.train_arguments(variant_of(full=True), legged)[0][-2:] == ["--tier", "legged"]
 
 
+def test_budget_arguments_keep_steps_and_end_the_session():
+    parse = lambda *a: ablate.build_parser().parse_args(["--full", *a])
+    assert ablate.budget_arguments(parse("--budget", "2e7", "--minutes", "9", "--trials", "5")) == [
+        "--steps", "20000000", "--minutes", "9.0", "--eval-trials", "5"]
+    # a resumed run keeps its length from config.json; the session limit still applies
+    assert ablate.budget_arguments(parse("--budget", "2e7", "--minutes", "9", "--resume", "runs/x")) == ["--minutes", "9.0"]
+    assert ablate.budget_arguments(parse("--budget", "15m")) == ["--minutes", "15.0"]
+
+
 def test_ablations_unchanged_and_mismatch_check():
     assert apply_ablations(TrainConfig(), ["l_reg"]).env.clip_to_safe_range
     assert set(ABLATIONS) >= {"r_guide", "r_clear", "r_stuck", "goal_dwell", "fixed_timeout", "l_reg", "l_smth",
@@ -148,6 +157,8 @@ def _one_line_error(capsys, argv, *needles):
     (["--full", "--budget", "soon"], ["--budget 'soon' must be a step count"]),
     (["--full", "--budget", "0m"], ["must be positive"]),
     (["--full", "--trials", "0"], ["--trials 0"]),
+    (["--full", "--minutes", "0"], ["--minutes 0.0: must be a positive number"]),
+    (["--full", "--budget", "5m", "--minutes", "3"], ["give the budget in steps"]),
 ])
 def test_bad_flags_are_one_line_errors(capsys, argv, needles):
     _one_line_error(capsys, argv, *needles)

@@ -16,7 +16,8 @@ name and config changes under provenance.variant) is written to <out>/<name>.jso
     --full                     runs/seanav_full/                seanav.json
 
 A minutes budget (e.g. 8m) stops training at a chunk boundary; continue with the same
-variant flags and --resume RUN_DIR until the run completes.
+variant flags and --resume RUN_DIR until the run completes. With a step budget, --minutes M
+ends a session at a chunk boundary before M minutes, and --resume continues it.
 """
 from __future__ import annotations
 
@@ -78,6 +79,26 @@ def train_arguments(variant: Variant, args) -> tuple[list[str], Path]:
     return argv, run_dir
 
 
+def budget_arguments(args) -> list[str]:
+    """The ``experiments.train`` flags of --budget, --minutes and --trials (one-line errors for bad ones)."""
+    out = []
+    if args.minutes is not None and not (args.minutes > 0 and math.isfinite(args.minutes)):
+        fail(f"--minutes {args.minutes}: must be a positive number of minutes", PROG)
+    if args.budget:
+        kind, value = parse_budget(args.budget)
+        if kind == "minutes" and args.minutes is not None:
+            fail(f"--minutes with a minutes --budget ({args.budget}): give the budget in steps, or drop --minutes", PROG)
+        if kind == "minutes":
+            out += ["--minutes", str(value)]
+        elif not args.resume:  # a resumed run keeps the length in its config.json
+            out += ["--steps", str(int(value))]
+    if args.minutes is not None:
+        out += ["--minutes", str(args.minutes)]
+    if args.trials:
+        out += ["--eval-trials", str(args.trials)]
+    return out
+
+
 def check_resumed_run(run_dir: Path, variant: Variant) -> None:
     """One-line error when the run in ``run_dir`` was not trained as ``variant``."""
     path = run_dir / "config.json"
@@ -105,6 +126,9 @@ def build_parser() -> ArgumentParser:
     p.add_argument("--preset", default=None, help="paper (GPU default) or cpu (CPU default)")
     p.add_argument("--tier", default="base", choices=TIERS, help="dynamics tier, forwarded to train (default base)")
     p.add_argument("--resume", default=None, metavar="RUN_DIR")
+    p.add_argument("--minutes", type=float, default=None, metavar="M",
+                   help="end this session at a chunk boundary before M minutes (a step --budget stays the "
+                        "run's length); continue with --resume")
     p.add_argument("--trials", type=int, default=None, help="evaluation trials per difficulty and seed")
     p.add_argument("--out", default="results/ablations", help="folder of the results JSON")
     return p
@@ -129,14 +153,7 @@ def main(argv=None) -> int:
     train_args, run_dir = train_arguments(variant, args)
     if args.resume:
         check_resumed_run(run_dir, variant)
-    if args.budget:
-        kind, value = parse_budget(args.budget)
-        if kind == "minutes":
-            train_args += ["--minutes", str(value)]
-        elif not args.resume:  # a resumed run keeps the length in its config.json
-            train_args += ["--steps", str(int(value))]
-    if args.trials:
-        train_args += ["--eval-trials", str(args.trials)]
+    train_args += budget_arguments(args)
 
     from seanav_jax.experiments import train
 
@@ -144,7 +161,8 @@ def main(argv=None) -> int:
     if rc != 0:
         return rc
     if not (run_dir / "eval.json").exists():
-        print(f"training not complete; continue with: {PROG} {variant_flags(variant)} --resume {run_dir}")
+        more = f" --minutes {args.minutes:g}" if args.minutes is not None else ""
+        print(f"training not complete; continue with: {PROG} {variant_flags(variant)} --resume {run_dir}{more}")
         return 0
     results = json.loads((run_dir / "eval.json").read_text())
     tier = json.loads((run_dir / "config.json").read_text()).get("env", {}).get("tier", "base")
