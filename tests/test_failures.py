@@ -37,8 +37,9 @@ def test_classify_by_hand():
     positions = np.stack([moving, still, moving])  # (3 trials, 5 samples, 2)
     end_sdf = np.full((3, 8), 3.0)
     end_sdf[1, 4] = 0.3  # trial 1 ends beside the trap wall
-    r = failures.classify([True, False, False], [True, True, False], positions, end_sdf, kinds, freeze_steps=2, near=0.6)
-    assert (r["trials"], r["failures"], r["frozen"], r["collided"]) == (3, 2, 1, 1)
+    r = failures.classify([True, False, False], [True, True, False], positions, end_sdf, kinds, freeze_steps=2, near=0.6,
+                          fell=[True, True, False])  # a fall counts only where the trial failed
+    assert (r["trials"], r["failures"], r["frozen"], r["collided"], r["fell"]) == (3, 2, 1, 1, 1)
     assert r["end_near"] == {"trap": 1, "obstacle": 0, "arena_wall": 0, "open": 1}
     assert r["frozen_end_near"] == {"trap": 1, "obstacle": 0, "arena_wall": 0, "open": 0}
 

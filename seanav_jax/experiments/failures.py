@@ -11,7 +11,9 @@ not reach the goal. Each failure is counted as:
   end_near   what the trunk centre's nearest surface at the end is, within --near m: a trap
              wall (a thin wall segment of the arena's U/L traps), another obstacle (box or
              pillar), the arena's outer wall, or nothing ("open");
-  collided   it also touched the expanded shape.
+  collided   it also touched the expanded shape;
+  fell       (legged tier) it fell, which ends a trial as a failure; a fallen robot lies
+             still, so it also counts as frozen.
 """
 from __future__ import annotations
 
@@ -57,23 +59,24 @@ def end_kind(sdf: np.ndarray, kinds: np.ndarray, near: float) -> str:
     return "open"
 
 
-def classify(success, collided, positions, end_sdf, kinds, *, freeze_steps: int, near: float) -> dict:
+def classify(success, collided, positions, end_sdf, kinds, *, freeze_steps: int, near: float, fell=None) -> dict:
     """Counts of one difficulty's failures.
 
     success, collided: (T,) bool per trial; positions: (T, M, 2) m, logged every
     SAMPLE_EVERY steps; end_sdf: (T, K) m from the final position to each obstacle;
     kinds: (T, K) from ``obstacle_kinds``; freeze_steps: logged samples spanning the freeze
-    window. Returns trials, failures, frozen, collided, end_near and frozen_end_near (dicts
-    over END_KINDS).
+    window; fell: (T,) bool or None (base tier). Returns trials, failures, frozen, collided,
+    fell, end_near and frozen_end_near (dicts over END_KINDS).
     """
     success, collided = np.asarray(success, bool), np.asarray(collided, bool)
+    fell = np.zeros_like(success) if fell is None else np.broadcast_to(np.asarray(fell, bool), success.shape)
     moved = np.linalg.norm(positions[:, -1] - positions[:, -1 - freeze_steps], axis=-1)
     failed = ~success
     frozen = failed & (moved < 0.1)
     ends = [end_kind(end_sdf[i], kinds[i], near) for i in range(len(success))]
     count = lambda mask: {k: int(sum(1 for i, e in enumerate(ends) if mask[i] and e == k)) for k in END_KINDS}
     return {"trials": int(len(success)), "failures": int(failed.sum()), "frozen": int(frozen.sum()),
-            "collided": int((failed & collided).sum()), "end_near": count(failed), "frozen_end_near": count(frozen)}
+            "collided": int((failed & collided).sum()), "fell": int((failed & fell).sum()), "end_near": count(failed), "frozen_end_near": count(frozen)}
 
 
 def failure_runner(cfg, horizon_s: float):
@@ -124,20 +127,21 @@ def failure_report(params, cfg, difficulties, trials: int, seeds: int, horizon_s
         end_sdf = np.asarray(sdf(jnp.asarray(end), scenes.obstacles))
         kinds = obstacle_kinds(jax.device_get(scenes.obstacles), N_WALLS)
         flat = lambda x: np.asarray(x).reshape((-1,) + np.shape(x)[2:])
+        fell = np.broadcast_to(np.asarray(outcome.fell), np.shape(outcome.success))
         counts = classify(flat(outcome.success), flat(outcome.collided), flat(xy), flat(end_sdf), flat(kinds),
-                          freeze_steps=freeze_steps, near=near)
+                          freeze_steps=freeze_steps, near=near, fell=flat(fell))
         out[d] = {"SR": round(100.0 * float(np.mean(outcome.success)), 2), "seeds": seeds, **counts}
     return out
 
 
 def format_report(report: dict) -> str:
-    lines = [f"{'':<8}{'SR':>7}{'fail':>6}{'frozen':>8}{'collided':>10}  failures ending near: "
+    lines = [f"{'':<8}{'SR':>7}{'fail':>6}{'frozen':>8}{'collided':>10}{'fell':>6}  failures ending near: "
              + ", ".join(END_KINDS) + "  (frozen ones)"]
     for d, r in report.items():
         if d == "provenance":
             continue
         near = " / ".join(f"{r['end_near'][k]} ({r['frozen_end_near'][k]})" for k in END_KINDS)
-        lines.append(f"{d:<8}{r['SR']:7.2f}{r['failures']:6d}{r['frozen']:8d}{r['collided']:10d}  {near}")
+        lines.append(f"{d:<8}{r['SR']:7.2f}{r['failures']:6d}{r['frozen']:8d}{r['collided']:10d}{r['fell']:6d}  {near}")
     return "\n".join(lines)
 
 
