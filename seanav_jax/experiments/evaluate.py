@@ -73,12 +73,10 @@ def trial_step(env: BaseNavEnv, params, state, outcome: TrialOutcome, t):
     return s2, outcome, tr
 
 
-def make_trial_runner(cfg: TrainConfig, horizon_s: float = 20.0):
-    """A jitted ``run(params_S, scenes_SN, trials_SN, key) -> TrialOutcome (S, N)``.
-
-    params_S: policy params with a leading seed axis; scenes/trials: leaves (S, N, ...).
-    The policy acts with its mean command. The env is ``cfg.env.tier``'s (``legged_nav.make_env``).
-    """
+def seed_rollout(cfg: TrainConfig, horizon_s: float, record=None):
+    """``one_seed(params, scenes_N, trials_N, key) -> (TrialOutcome (N,), final states, log)``:
+    the N trials of one evaluation seed, unjitted. ``record(state) -> pytree`` is kept after
+    every control step (log leaves (T, ...)); None keeps nothing (log None)."""
     env = make_env(cfg.env)
     n_steps = int(round(horizon_s / cfg.env.dt))
     step_all = jax.vmap(functools.partial(trial_step, env), in_axes=(None, 0, 0, None))
@@ -91,12 +89,22 @@ def make_trial_runner(cfg: TrainConfig, horizon_s: float = 20.0):
         def body(carry, t):
             s, outcome = carry
             s2, outcome, _ = step_all(params, s, outcome, t)
-            return (s2, outcome), None
+            return (s2, outcome), (None if record is None else record(s2))
 
-        (_, outcome), _ = jax.lax.scan(body, (states, outcome0), jnp.arange(n_steps))
-        return outcome
+        (states, outcome), log = jax.lax.scan(body, (states, outcome0), jnp.arange(n_steps))
+        return outcome, states, log
 
-    return jax.jit(jax.vmap(one_seed))
+    return one_seed
+
+
+def make_trial_runner(cfg: TrainConfig, horizon_s: float = 20.0):
+    """A jitted ``run(params_S, scenes_SN, trials_SN, key) -> TrialOutcome (S, N)``.
+
+    params_S: policy params with a leading seed axis; scenes/trials: leaves (S, N, ...).
+    The policy acts with its mean command. The env is ``cfg.env.tier``'s (``legged_nav.make_env``).
+    """
+    one_seed = seed_rollout(cfg, horizon_s)
+    return jax.jit(jax.vmap(lambda *a: one_seed(*a)[0]))
 
 
 def summarize(outcome: TrialOutcome) -> dict:

@@ -81,31 +81,17 @@ def classify(success, collided, positions, end_sdf, kinds, *, freeze_steps: int,
 
 def failure_runner(cfg, horizon_s: float):
     """A jitted ``run(params_S, scenes_SN, trials_SN, keys_S)`` -> (TrialOutcome (S, N),
-    positions (S, N, M, 2) every SAMPLE_EVERY steps, final positions (S, N, 2)), the rollout of
-    ``evaluate.make_trial_runner``."""
-    import functools
+    positions (S, N, M, 2) every SAMPLE_EVERY steps, final positions (S, N, 2)): the rollout of
+    ``evaluate.make_trial_runner``, with the trunk's positions kept."""
+    from seanav_jax.experiments.evaluate import seed_rollout
 
-    from seanav_jax.envs.legged_nav import make_env
-    from seanav_jax.experiments.evaluate import initial_outcome, trial_step
+    one_seed = seed_rollout(cfg, horizon_s, record=lambda s: s.data.qpos[:, :2])
 
-    env = make_env(cfg.env)
-    n_steps = int(round(horizon_s / cfg.env.dt))
-    step_all = jax.vmap(functools.partial(trial_step, env), in_axes=(None, 0, 0, None))
+    def run(params, scenes, trials, key):
+        outcome, states, xy = one_seed(params, scenes, trials, key)
+        return outcome, jnp.swapaxes(xy[SAMPLE_EVERY - 1::SAMPLE_EVERY], 0, 1), states.data.qpos[:, :2]
 
-    def one_seed(params, scenes, trials, key):
-        n = trials.goal.shape[0]
-        states = jax.vmap(env.reset_to)(jax.random.split(key, n), scenes, trials)
-        outcome0 = jax.tree.map(lambda x: jnp.broadcast_to(x, (n,)), initial_outcome(horizon_s))
-
-        def body(carry, t):
-            s, outcome = carry
-            s2, outcome, _ = step_all(params, s, outcome, t)
-            return (s2, outcome), s2.data.qpos[:, :2]
-
-        (s, outcome), xy = jax.lax.scan(body, (states, outcome0), jnp.arange(n_steps))
-        return outcome, jnp.swapaxes(xy[SAMPLE_EVERY - 1::SAMPLE_EVERY], 0, 1), s.data.qpos[:, :2]
-
-    return jax.jit(jax.vmap(one_seed))
+    return jax.jit(jax.vmap(run))
 
 
 def failure_report(params, cfg, difficulties, trials: int, seeds: int, horizon_s: float, seed: int,
