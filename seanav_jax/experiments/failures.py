@@ -17,6 +17,7 @@ not reach the goal. Each failure is counted as:
 """
 from __future__ import annotations
 
+import functools
 import json
 import sys
 import time
@@ -79,6 +80,7 @@ def classify(success, collided, positions, end_sdf, kinds, *, freeze_steps: int,
             "collided": int((failed & collided).sum()), "fell": int((failed & fell).sum()), "end_near": count(failed), "frozen_end_near": count(frozen)}
 
 
+@functools.lru_cache(maxsize=4)  # one compiled runner per (config, horizon), as evaluate's callers keep theirs
 def failure_runner(cfg, horizon_s: float):
     """A jitted ``run(params_S, scenes_SN, trials_SN, keys_S)`` -> (TrialOutcome (S, N),
     positions (S, N, M, 2) every SAMPLE_EVERY steps, final positions (S, N, 2)): the rollout of
