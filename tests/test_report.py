@@ -102,7 +102,9 @@ def test_order_departures_and_tau_by_hand():
 
 
 def test_table3_and_extra_sections(results, tmp_path):
-    _write(results / "corridor" / "corridor.json", {"SEA-Nav": {"SR": 100.0, "CR": 0.0, "avg_speed": 0.9},
+    motion = {"peak_cy": {"mean": 0.3, "worst": 0.45}, "peak_da": {"norm": {"mean": 0.25, "worst": 0.5}},
+              "min_clearance": {"mean": 0.2, "worst": 0.125}, "contact_frames": 0.0}
+    _write(results / "corridor" / "corridor.json", {"SEA-Nav": {"SR": 100.0, "CR": 0.0, "avg_speed": 0.9, **motion},
                                                     "ABS": {"SR": 0.0, "CR": 100.0}, "provenance": {"commit": "fff"},
                                                     "l_reg": {"status": "not run", "reason": "no policy file"}})
     _write(results / "dynamic" / "dyn.json", {"note": "nothing to show"})
@@ -115,6 +117,10 @@ def test_table3_and_extra_sections(results, tmp_path):
     assert "| `corridor.json` | SEA-Nav | 100.00 | 0.00 |  | 0.90 | fff |" in t1
     assert "| `dyn.json` | no entry with an SR |" in t1
     assert "| `corridor.json` | l_reg | not run: no policy file |" in t1
+    # the motion table has a row for the policy with motion metrics only
+    assert "| SEA-Nav | 0.300 / 0.450 | 0.250 / 0.500 | 0.200 / 0.125 | 0.0 | 0.00 |" in t1
+    motion_rows = t1.split("Motion on the track")[1].split("## Dynamic")[0]
+    assert "| ABS |" not in motion_rows and motion_rows.count("| SEA-Nav |") == 1
 
 
 def test_nothing_run_yet(tmp_path):

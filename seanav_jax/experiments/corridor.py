@@ -116,15 +116,16 @@ def summarize_case_study(trajs: list[list[dict]], env_cfg: EnvConfig, horizon_s:
 
 def format_case_table(results: dict) -> str:
     """One row per policy: SR, CR, min clearance, peak |cy|, peak |da| (norm), speed (means)."""
-    lines = [f"{'policy':<10}{'SR (%)':>8}{'CR (%)':>8}{'min clr (m)':>13}{'peak |cy|':>11}"
+    w = max([10] + [len(n) + 2 for n in results if n not in ("provenance", "corridor")])
+    lines = [f"{'policy':<{w}}{'SR (%)':>8}{'CR (%)':>8}{'min clr (m)':>13}{'peak |cy|':>11}"
              f"{'peak |da|':>11}{'speed':>8}{'trials':>8}"]
     for name, r in results.items():
         if name in ("provenance", "corridor"):
             continue
         if r.get("status") == "not run":
-            lines.append(f"{name:<10}  {r['status']}: {r['reason']}")
+            lines.append(f"{name:<{w}}  {r['status']}: {r['reason']}")
             continue
-        lines.append(f"{name:<10}{r['SR']:8.1f}{r['CR']:8.1f}{r['min_clearance']['mean']:13.3f}"
+        lines.append(f"{name:<{w}}{r['SR']:8.1f}{r['CR']:8.1f}{r['min_clearance']['mean']:13.3f}"
                      f"{r['peak_cy']['mean']:11.3f}{r['peak_da']['norm']['mean']:11.3f}{r['avg_speed']:8.2f}"
                      f"{r['trials']:>5}x{r['seeds']}")
     return "\n".join(lines)

@@ -103,17 +103,18 @@ def deepest_overlap(scenes: Scene, poses, steps, env_cfg: EnvConfig) -> np.ndarr
 
 def format_dynamic_table(results: dict) -> str:
     """One row per (policy, difficulty, speed)."""
-    lines = [f"{'policy':<10}{'arena':<9}{'v (m/s)':>8}{'moving':>8}{'SR (%)':>16}{'CR (%)':>16}{'TR (%)':>16}"
+    w = max([10] + [len(r["policy"]) + 2 for k, r in results.items() if k != "provenance"])
+    lines = [f"{'policy':<{w}}{'arena':<9}{'v (m/s)':>8}{'moving':>8}{'SR (%)':>16}{'CR (%)':>16}{'TR (%)':>16}"
              f"{'overrun (%)':>16}{'speed':>8}{'trials':>8}"]
     for key, r in results.items():
         if key == "provenance":
             continue
         if r.get("status") == "not run":
-            lines.append(f"{r['policy']:<10}  {r['status']}: {r['reason']}")
+            lines.append(f"{r['policy']:<{w}}  {r['status']}: {r['reason']}")
             continue
         cell = lambda k: f"{r[k]:6.2f} (±{r[k + '_std']:.2f})"  # noqa: E731
         st = r["scene_stats"]
-        lines.append(f"{r['policy']:<10}{r['difficulty']:<9}{st['speed']:8.2f}{st['moving']:8.1f}{cell('SR'):>16}"
+        lines.append(f"{r['policy']:<{w}}{r['difficulty']:<9}{st['speed']:8.2f}{st['moving']:8.1f}{cell('SR'):>16}"
                      f"{cell('CR'):>16}{cell('TR'):>16}{cell('overrun'):>16}{r['avg_speed']:8.2f}"
                      f"{r['trials']:>5}x{r['seeds']}")
     return "\n".join(lines)

@@ -366,6 +366,26 @@ def extra_section(title: str, folder: Path) -> list[str]:
     return lines
 
 
+def corridor_motion_section(folder: Path) -> list[str]:
+    """The §4.3 motion table from <folder>/corridor.json: per policy, mean / worst trial of peak |cy|
+    (m/s), peak |da| (norm of the per-step command change), min clearance (m), and contact frames."""
+    data, _ = read_json(folder / "corridor.json") if (folder / "corridor.json").exists() else (None, None)
+    rows = [(k, v) for k, v in (data or {}).items() if isinstance(v, dict) and "peak_cy" in v]
+    if not rows:
+        return []
+    mw = lambda d: f"{d['mean']:.3f} / {d['worst']:.3f}"  # noqa: E731
+    lines = ["", "Motion on the track (mean / worst trial; the command the env executes):", "",
+             "| policy | peak abs(cy) (m/s) | peak abs(da) per step | min clearance (m) | contact frames | CR |",
+             "| --- | --- | --- | --- | --- | --- |"]
+    for name, r in rows:
+        lines.append(f"| {name} | {mw(r['peak_cy'])} | {mw(r['peak_da']['norm'])} | {mw(r['min_clearance'])} | "
+                     f"{r['contact_frames']:.1f} | {r['CR']:.2f} |")
+    figs = [f for f in ("trajectories.png", "velocity.png") if (folder / f).exists()]
+    if figs:
+        lines += ["", "Figures: " + ", ".join(f"`{folder / f}`" for f in figs)]
+    return lines
+
+
 # ------------------------------------------------------------------------------- figures
 
 
@@ -442,6 +462,7 @@ def build_report(results: Path, out: Path, figures: bool = True) -> list[Path]:
     written = []
     t1 = table1_markdown(rows, problems, notes, results)
     t1 += "\n".join(extra_section("Curved corridor case study", results / "corridor")
+                    + corridor_motion_section(results / "corridor")
                     + extra_section("Dynamic obstacles", results / "dynamic"))
     (out / "TABLE1.md").write_text(t1.rstrip("\n") + "\n")
     written.append(out / "TABLE1.md")
