@@ -256,28 +256,25 @@ def plain_ppo_loss(mean, log_std, val, batch, ppo):
     mean: (B, A) policy mean; log_std: (A,) or (B, A); val: (B,) V(s); batch: a PPOBatch (its
     obs are not read here)."""
     from seanav_jax.ppo import networks
-    from seanav_jax.ppo.losses import ADV_EPS
+    from seanav_jax.ppo.losses import clipped_surrogate, clipped_value_loss
 
-    eps = ppo.clip_eps
     ratio = jnp.exp(networks.log_prob(mean, log_std, batch.action) - batch.log_prob)
-    adv = (batch.advantage - jnp.mean(batch.advantage)) / (jnp.std(batch.advantage) + ADV_EPS)
-    policy = -jnp.mean(jnp.minimum(ratio * adv, jnp.clip(ratio, 1.0 - eps, 1.0 + eps) * adv))
-    v_err = jnp.square(val - batch.ret)
-    if ppo.clip_value:
-        v_err = jnp.maximum(v_err, jnp.square(batch.value + jnp.clip(val - batch.value, -eps, eps) - batch.ret))
-    ent = jnp.mean(networks.entropy(log_std))
-    return policy + ppo.value_coef * jnp.mean(v_err) - ppo.entropy_coef * ent
+    policy = clipped_surrogate(ratio, batch.advantage, ppo.clip_eps)
+    value = clipped_value_loss(val, batch.value, batch.ret, ppo.clip_eps, ppo.clip_value)
+    return policy + ppo.value_coef * value - ppo.entropy_coef * jnp.mean(networks.entropy(log_std))
 
 
-def _sgd_step(loss, ppo):
+def _sgd_step(loss, ppo, has_aux: bool = False):
     """One minibatch step as our trainer takes it: the gradient of ``loss(params, batch, key)``,
-    global-norm clipping to ``ppo.max_grad_norm`` and our Adam (``ppo/adam.py``)."""
+    global-norm clipping to ``ppo.max_grad_norm`` and our Adam (``ppo/adam.py``). Returns
+    ((params, opt_state), the loss's value, or its aux with ``has_aux``)."""
     from seanav_jax.ppo.adam import adam_update, clip_by_global_norm
 
     def step(params, opt_state, batch, key):
-        value, grads = jax.value_and_grad(loss)(params, batch, key)
+        out, grads = jax.value_and_grad(loss, has_aux=has_aux)(params, batch, key)
         grads, _ = clip_by_global_norm(grads, ppo.max_grad_norm)
-        return adam_update(grads, opt_state, params, ppo.lr, ppo.adam_b1, ppo.adam_b2, ppo.adam_eps), value
+        return (adam_update(grads, opt_state, params, ppo.lr, ppo.adam_b1, ppo.adam_b2, ppo.adam_eps),
+                out[1] if has_aux else out)
 
     return step
 
@@ -345,7 +342,7 @@ def update_cost(n_envs: int, preset: str = "paper", matmul_n: int | None = None)
     1024 on a CPU by default).
     """
     from seanav_jax.ppo import networks
-    from seanav_jax.ppo.adam import adam_init, adam_update, clip_by_global_norm
+    from seanav_jax.ppo.adam import adam_init
     from seanav_jax.ppo.losses import PPOBatch, ppo_loss
 
     cfg = bench_config(preset, n_envs)
@@ -358,10 +355,7 @@ def update_cost(n_envs: int, preset: str = "paper", matmul_n: int | None = None)
     batch = PPOBatch(obs=obs, next_obs=obs, action=actions, log_prob=jnp.zeros(n_envs),
                      value=jnp.zeros(n_envs), advantage=jnp.linspace(-1.0, 1.0, n_envs), ret=jnp.zeros(n_envs))
 
-    def sgd_step(params, opt_state, batch, key):
-        (_, pieces), grads = jax.value_and_grad(ppo_loss, has_aux=True)(params, batch, key, ppo)
-        grads, _ = clip_by_global_norm(grads, ppo.max_grad_norm)
-        return adam_update(grads, opt_state, params, ppo.lr, ppo.adam_b1, ppo.adam_b2, ppo.adam_eps), pieces
+    sgd_step = _sgd_step(lambda p, b, k: ppo_loss(p, b, k, ppo), ppo, has_aux=True)
 
     def plain_loss(params, b, key):
         return plain_ppo_loss(networks.policy_mean(params, b.obs), networks.policy_log_std(params),

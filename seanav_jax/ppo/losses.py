@@ -94,6 +94,30 @@ def lipschitz_smoothness(params, obs: Observation, next_obs: Observation, key, l
     return _smoothness(params, mean, val, obs, next_obs, key, lambda_pi, lambda_v)
 
 
+def clipped_surrogate(ratio, advantage, clip_eps: float, axis_name: str | None = None):
+    """PPO's policy loss -mean(min(r A, clip(r, 1 -+ eps) A)) for ratios and advantages (B,),
+    with the advantages normalised over the minibatch (over the whole one across ``axis_name``
+    inside ``jax.shard_map``, see ``ppo_loss``)."""
+    adv = advantage
+    if axis_name is None:
+        adv = (adv - jnp.mean(adv)) / (jnp.std(adv) + ADV_EPS)
+    else:  # jnp.std's two passes over the whole minibatch
+        adv_mean = lax.pmean(jnp.mean(adv), axis_name)
+        adv_std = jnp.sqrt(lax.pmean(jnp.mean(jnp.square(adv - adv_mean)), axis_name))
+        adv = (adv - adv_mean) / (adv_std + ADV_EPS)
+    return -jnp.mean(jnp.minimum(ratio * adv, jnp.clip(ratio, 1.0 - clip_eps, 1.0 + clip_eps) * adv))
+
+
+def clipped_value_loss(val, old_value, ret, clip_eps: float, clip_value: bool):
+    """Mean squared error of V(s) (B,) to the returns, clipped around V_old by clip_eps when
+    ``clip_value`` (rsl_rl's default: the larger of the two errors)."""
+    v_err = jnp.square(val - ret)
+    if clip_value:
+        v_clipped = old_value + jnp.clip(val - old_value, -clip_eps, clip_eps)
+        v_err = jnp.maximum(v_err, jnp.square(v_clipped - ret))
+    return jnp.mean(v_err)
+
+
 def ppo_loss(params, batch: PPOBatch, key, ppo_cfg: PPOConfig, axis_name: str | None = None):
     """Total loss and its pieces for one minibatch.
 
@@ -123,22 +147,9 @@ def ppo_loss(params, batch: PPOBatch, key, ppo_cfg: PPOConfig, axis_name: str | 
     log_ratio = logp - batch.log_prob
     ratio = jnp.exp(log_ratio)
 
-    adv = batch.advantage
-    if axis_name is None:
-        adv = (adv - jnp.mean(adv)) / (jnp.std(adv) + ADV_EPS)
-    else:  # jnp.std's two passes over the whole minibatch
-        adv_mean = lax.pmean(jnp.mean(adv), axis_name)
-        adv_std = jnp.sqrt(lax.pmean(jnp.mean(jnp.square(adv - adv_mean)), axis_name))
-        adv = (adv - adv_mean) / (adv_std + ADV_EPS)
-    surrogate = jnp.minimum(ratio * adv, jnp.clip(ratio, 1.0 - eps, 1.0 + eps) * adv)
-    policy = -jnp.mean(surrogate)
-
+    policy = clipped_surrogate(ratio, batch.advantage, eps, axis_name)
     val = networks.value(params, batch.obs)
-    v_err = jnp.square(val - batch.ret)
-    if ppo_cfg.clip_value:
-        v_clipped = batch.value + jnp.clip(val - batch.value, -eps, eps)
-        v_err = jnp.maximum(v_err, jnp.square(v_clipped - batch.ret))
-    value_loss = jnp.mean(v_err)
+    value_loss = clipped_value_loss(val, batch.value, batch.ret, eps, ppo_cfg.clip_value)
 
     ent = networks.entropy(log_std)
 
