@@ -171,4 +171,5 @@ def test_corridor_cli_smoke(tmp_path, monkeypatch, capsys):
     for png in ("trajectories.png", "velocity.png"):
         assert (out / png).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     scene, trial, _ = load_scene(out / "corridor_scene.json")
+    assert json.loads((out / "corridor_scene.json").read_text())["provenance"] == res["provenance"]
     np.testing.assert_allclose(np.asarray(trial.start), np.asarray(corridor_scene()[1].start), atol=1e-6)

@@ -67,6 +67,10 @@ def test_round_trip_eval_arena(tmp_path):
     scene3, trials3, _ = load_scene(str(tmp_path / "a.json"), CFG)
     _assert_trees_equal((scene, trials), (scene3, trials3))
     assert scene_to_dict(scene3, trials3, "hard_3") == data
+    prov = {"commit": "abc1234", "command": "evaluate.py --export-scene a.json"}
+    save_scene(tmp_path / "b.json", scene, trials, "hard_3", provenance=prov)
+    assert json.loads((tmp_path / "b.json").read_text())["provenance"] == prov
+    _assert_trees_equal((scene, trials), load_scene(str(tmp_path / "b.json"), CFG)[:2])
 
 
 def test_round_trip_training_room_and_single_trial():
@@ -147,6 +151,7 @@ BAD = {
     "trials empty": (_with(trials=[]), "trials", "non-empty list"),
     "trial missing goal": (_with(trials__0__goal=...), "trials[0].goal", "missing"),
     "name not string": (_with(name=3), "name", "string"),
+    "provenance not object": (_with(provenance="me"), "provenance", "object"),
 }
 
 

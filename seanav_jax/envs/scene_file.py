@@ -10,7 +10,8 @@ inner extent and walls stand on its border; box ``size`` is full side lengths)::
      "trials": [{"start": [-4.0, -3.0, 0.0], "goal": [4.0, 3.0]}]}
 
 ``name``, ``obstacles``, box ``yaw`` and ``trials`` are optional; a start may omit its
-yaw (0). Every problem raises ``SceneFormatError`` with a one-line message naming the
+yaw (0). An optional ``provenance`` object (what wrote the file: commit, command, ...) is
+kept as written and not read. Every problem raises ``SceneFormatError`` with a one-line message naming the
 field path (``obstacles[2].radius``) and what is valid.
 """
 from __future__ import annotations
@@ -29,7 +30,7 @@ from seanav_jax.envs.occupancy import sample_reachable_trials, single_obstacle_s
 from seanav_jax.envs.scenes import N_WALLS, assemble_scene
 from seanav_jax.envs.types import Scene, Trial
 
-TOP_KEYS = ("name", "arena", "obstacles", "trials")
+TOP_KEYS = ("name", "arena", "obstacles", "trials", "provenance")
 ARENA_KEYS = ("size",)
 SHAPE_KEYS = {"box": ("shape", "center", "size", "yaw"), "cylinder": ("shape", "center", "radius")}
 TRIAL_KEYS = ("start", "goal")
@@ -114,6 +115,8 @@ def _parse(data: Any, scene_cfg: SceneConfig, default_name: str, max_arena_size:
     name = top.get("name", default_name)
     if not isinstance(name, str) or not name.strip():
         _fail("name", f"must be a non-empty string (got {_short(name)})")
+    if not isinstance(top.get("provenance", {}), dict):
+        _fail("provenance", f"must be an object (got {_short(top['provenance'])})")
     arena = _object(top["arena"], "arena", ARENA_KEYS, ARENA_KEYS)
     size = _vector(arena["size"], "arena.size", (2,), "[width, height], two positive numbers in m", positive=True)
     for i, v in enumerate(size):
@@ -262,8 +265,13 @@ def scene_to_dict(scene: Scene, trials: Trial | None = None, name: str = "scene"
     return out
 
 
-def save_scene(path, scene: Scene, trials: Trial | None = None, name: str = "scene") -> None:
-    """Write ``scene_to_dict(scene, trials, name)`` as JSON to ``path``."""
+def save_scene(path, scene: Scene, trials: Trial | None = None, name: str = "scene",
+               provenance: dict | None = None) -> None:
+    """Write ``scene_to_dict(scene, trials, name)`` as JSON to ``path``, with ``provenance``
+    (what wrote it) under that key when given."""
+    data = scene_to_dict(scene, trials, name)
+    if provenance is not None:
+        data["provenance"] = provenance
     with open(path, "w", encoding="utf-8") as f:
-        json.dump(scene_to_dict(scene, trials, name), f, indent=2)
+        json.dump(data, f, indent=2)
         f.write("\n")

@@ -47,13 +47,15 @@ def check_export_path(path) -> str:
     return path
 
 
-def export_scene(path, scene: Scene, trials: Trial | None = None, name: str = "scene") -> str:
-    """Write one scene (no leading axis) as JSON (with its trials) or GLB (geometry only)."""
+def export_scene(path, scene: Scene, trials: Trial | None = None, name: str = "scene",
+                 provenance: dict | None = None) -> str:
+    """Write one scene (no leading axis) as JSON (with its trials and ``provenance``) or GLB
+    (geometry only)."""
     from seanav_jax.envs.scene_glb import save_glb
 
     path = check_export_path(path)
     if path.lower().endswith(".glb"):
         save_glb(path, scene)
     else:
-        save_scene(path, scene, trials, name)
+        save_scene(path, scene, trials, name, provenance)
     return path

@@ -190,13 +190,13 @@ def main(argv=None) -> int:
     print(format_case_table(results))
     out.mkdir(parents=True, exist_ok=True)
     (out / "corridor.json").write_text(json.dumps(results, indent=1) + "\n")
-    written = [out / "corridor.json", export_scene(out / "corridor_scene.json", scene, trial, "s_corridor"),
+    written = [out / "corridor.json", export_scene(out / "corridor_scene.json", scene, trial, "s_corridor", results["provenance"]),
                plot_trajectories(scene, shown, out / "trajectories.png", labels=labels,
                                  title="S corridor: seed 0, trial 0 of each policy (x: contact of the expanded shape)"),
                plot_velocity_profiles(shown, out / "velocity.png", dt=dt, labels=labels,
                                       title="S corridor: commands sent (seed 0, trial 0)")]
     if args.export_scene:
-        written.append(export_scene(args.export_scene, scene, trial, "s_corridor"))
+        written.append(export_scene(args.export_scene, scene, trial, "s_corridor", results["provenance"]))
     for path in written:
         print(f"wrote {path}")
     return 0

@@ -310,7 +310,8 @@ def main(argv=None) -> int:
         from seanav_jax.envs.scene_io import export_scene
 
         for name, (scenes, trials, _) in suites.items():
-            path = export_scene(export_path(args.export_scene, name, len(suites) > 1), first(scenes), first(trials), name)
+            path = export_scene(export_path(args.export_scene, name, len(suites) > 1), first(scenes), first(trials), name,
+                                results["provenance"])
             print(f"wrote {path}")
     if plots_dir is not None:
         from seanav_jax.envs.scenes import eval_arena, trial_seed
