@@ -6,6 +6,7 @@ import pytest
 
 from seanav_jax.experiments import report
 from seanav_jax.experiments.paper_tables import DIFFICULTIES, TABLE1, TABLE3
+from seanav_jax.io.provenance import git_commit
 
 STEPS = 60_000_000
 
@@ -121,6 +122,10 @@ def test_table3_and_extra_sections(results, tmp_path):
     assert "| SEA-Nav | 0.300 / 0.450 | 0.250 / 0.500 | 0.200 / 0.125 | 0.0 | 0.00 |" in t1
     motion_rows = t1.split("Motion on the track")[1].split("## Dynamic")[0]
     assert "| ABS |" not in motion_rows and motion_rows.count("| SEA-Nav |") == 1
+    # both tables end with what wrote them
+    commit = git_commit()
+    for table in (t1, t3):
+        assert table.splitlines()[-1].startswith("_Written by `") and f"at commit {commit} on " in table.splitlines()[-1]
 
 
 def test_nothing_run_yet(tmp_path):

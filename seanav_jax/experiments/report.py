@@ -450,6 +450,14 @@ def table3_figure(budget: dict, out_png: Path) -> Path | None:
 # ---------------------------------------------------------------------------------- main
 
 
+def stamp_line() -> str:
+    """The last line of each table: the command, commit, device and date that wrote it."""
+    from seanav_jax.io.provenance import provenance
+
+    p = provenance(0.0)
+    return f"_Written by `{p['command']}` at commit {p['commit']} on {p['device']}, {p['date']}._\n"
+
+
 def build_report(results: Path, out: Path, figures: bool = True) -> list[Path]:
     """Write TABLE1.md, TABLE3.md and (with ``figures``) the figures; returns the files written."""
     rows, problems = load_rows(results / "ablations")
@@ -464,9 +472,10 @@ def build_report(results: Path, out: Path, figures: bool = True) -> list[Path]:
     t1 += "\n".join(extra_section("Curved corridor case study", results / "corridor")
                     + corridor_motion_section(results / "corridor")
                     + extra_section("Dynamic obstacles", results / "dynamic"))
-    (out / "TABLE1.md").write_text(t1.rstrip("\n") + "\n")
+    stamp = stamp_line()
+    (out / "TABLE1.md").write_text(t1.rstrip("\n") + "\n\n" + stamp)
     written.append(out / "TABLE1.md")
-    (out / "TABLE3.md").write_text(table3_markdown(budget, problem, notes, results))
+    (out / "TABLE3.md").write_text(table3_markdown(budget, problem, notes, results).rstrip("\n") + "\n\n" + stamp)
     written.append(out / "TABLE3.md")
     if figures:
         for fig in (table1_figure(rows, out / "figures" / "table1.png"),
