@@ -1,4 +1,6 @@
 """experiments.failures: the sorting of failed trials by hand, and its trials are evaluate's."""
+import dataclasses
+
 import jax
 import numpy as np
 import pytest
@@ -44,6 +46,34 @@ def test_classify_by_hand():
     assert r["frozen_end_near"] == {"trap": 1, "obstacle": 0, "arena_wall": 0, "open": 0}
 
 
+def test_frozen_view_by_hand():
+    # 5 rays at -90, -45, 0, 45, 90 deg; trial 1 is not frozen and must not count
+    rays = np.array([[3.0, 0.6, 0.8, 0.9, 0.3], [0.1, 0.1, 0.1, 0.1, 0.1], [2.0, 1.0, 1.2, 0.5, 4.0]])
+    goal = np.array([[1.0, 1.0], [5.0, 0.0], [0.0, -2.0]])  # 45 deg off at sqrt(2) m; 90 deg off at 2 m
+    commands = np.zeros((3, 4, 3))
+    commands[0, 2] = [0.05, -0.02, 0.08]
+    commands[2, 0] = [-0.01, 0.0, -0.04]
+    v = failures.frozen_view([True, False, True], rays, goal, commands, head_sweep_m=0.455)
+    assert (v["frozen"], v["head_sweep_m"]) == (2, 0.455)
+    # centre rays (the 3 nearest the heading): mean(0.6, 0.8, 0.9) and mean(1.0, 1.2, 0.5), median of the two
+    assert v["centre_rays_m"] == pytest.approx(np.median([2.3 / 3, 2.7 / 3]), abs=1e-3)
+    assert v["nearest_front_ray_m"] == pytest.approx(0.55)  # within 45 deg: 0.6 and 0.5
+    assert v["nearest_ray_m"] == pytest.approx(0.4)  # 0.3 and 0.5
+    assert v["goal_dist_m"] == pytest.approx((np.sqrt(2) + 2) / 2, abs=1e-3)
+    assert v["goal_off_heading_deg"] == pytest.approx(67.5) and v["goal_within_45deg_share"] == 0.5
+    assert v["max_abs_command"] == {"cx": 0.03, "cy": 0.01, "cyaw": 0.06}
+    assert v["mean_abs_command"] == pytest.approx({"cx": 0.0075, "cy": 0.0025, "cyaw": 0.015}, abs=1e-3)
+    none = failures.frozen_view([False, False, False], rays, goal, commands)
+    assert none["frozen"] == 0 and none["centre_rays_m"] is None and none["max_abs_command"] is None is none["mean_abs_command"]
+
+
+def test_head_sweep_is_the_expanded_head():
+    _, cfg, _ = load_policy(SHIPPED_POLICY)
+    assert failures.head_sweep(cfg) == pytest.approx(0.19 + 0.165 + 0.03 + 0.07)  # head centre + radius + margins
+    bigger = dataclasses.replace(cfg, env=dataclasses.replace(cfg.env, body=dataclasses.replace(cfg.env.body, head_extra=0.2)))
+    assert failures.head_sweep(bigger) == pytest.approx(0.585)
+
+
 def test_sr_by_detour_bins_by_hand():
     ratios = [1.0, 1.05, 1.2, 1.3, 2.5, np.inf]
     success = [True, False, True, False, False, False]
@@ -62,18 +92,20 @@ def test_its_trials_are_evaluates():
     scenes, trials, _ = evaluate.difficulty_suites("easy", 4, 2, cfg.env.scene)
     p = jax.tree.map(lambda x: x[:2], params)
     keys = jax.random.split(jax.random.PRNGKey(7), 2)
-    ours, xy, end = failures.failure_runner(cfg, 8.0)(p, scenes, trials, keys)
+    ours, xy, cmd, end, obs = failures.failure_runner(cfg, 8.0)(p, scenes, trials, keys)
     ref = evaluate.make_trial_runner(cfg, 8.0)(p, scenes, trials, keys)
     np.testing.assert_array_equal(np.asarray(ours.success), np.asarray(ref.success))
     np.testing.assert_array_equal(np.asarray(ours.collided), np.asarray(ref.collided))
     assert np.asarray(ref.success).any()  # 8 s is long enough for some of the 6 m trials
     assert xy.shape == (2, 4, 400 // failures.SAMPLE_EVERY, 2)
     np.testing.assert_array_equal(np.asarray(xy[:, :, -1]), np.asarray(end))  # the last sample is the end
+    assert cmd.shape == (2, 4, 400 // failures.SAMPLE_EVERY, 3) and obs.rays.shape[:2] == (2, 4)
     report = failures.failure_report(params, cfg, ["easy"], trials=4, seeds=2, horizon_s=8.0, seed=7,
                                      freeze_s=1.0, near=0.6)["easy"]
     assert report["SR"] == 100 * float(np.mean(np.asarray(ref.success))) and report["trials"] == 8
     assert sum(report["end_near"].values()) == report["failures"] >= report["frozen"]
     assert sum(b["trials"] for b in report["by_detour"].values()) == 8
+    assert report["frozen_view"]["frozen"] == report["frozen"]
     ratios = failures.detour_ratios(*failures.flat_seeds(jax.device_get((scenes, trials))))
     assert ratios.shape == (8,) and np.all(ratios >= 0.99)  # a path is never shorter than the straight line
 

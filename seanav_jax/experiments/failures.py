@@ -15,6 +15,14 @@ not reach the goal. Each failure is counted as:
   fell       (legged tier) it fell, which ends a trial as a failure; a fallen robot lies
              still, so it also counts as frozen.
 
+For the frozen failures, ``frozen_view`` says what the policy saw and did at the end (medians
+over those trials): the three rays around the heading, the nearest ray within 45 degrees of it
+and in the whole fan, as the policy observed them (noise included); how far off the heading
+the goal is and how many goals lie within 45 degrees of it; and the mean and the largest
+|command| on each axis over the freeze window, sampled with the positions (every SAMPLE_EVERY
+steps). ``head_sweep_m`` is how far the expanded head reaches from the trunk centre, what a
+turn in place sweeps.
+
 Every trial (success or not) is also binned by its detour ratio, the shortest path of the
 0.3 m disc that the arenas' reachability check uses (``occupancy.geodesic_length``) over the
 straight start-goal distance: ``by_detour`` gives the trials and SR of each bin. A reactive
@@ -67,6 +75,13 @@ def end_kind(sdf: np.ndarray, kinds: np.ndarray, near: float) -> str:
     return "open"
 
 
+def frozen_mask(success, positions, freeze_steps: int) -> np.ndarray:
+    """(T,) bool: failed trials that moved less than 0.1 m over the last ``freeze_steps``
+    logged samples of positions (T, M, 2) m."""
+    moved = np.linalg.norm(np.asarray(positions)[:, -1] - np.asarray(positions)[:, -1 - freeze_steps], axis=-1)
+    return ~np.asarray(success, bool) & (moved < 0.1)
+
+
 def classify(success, collided, positions, end_sdf, kinds, *, freeze_steps: int, near: float, fell=None) -> dict:
     """Counts of one difficulty's failures.
 
@@ -78,9 +93,8 @@ def classify(success, collided, positions, end_sdf, kinds, *, freeze_steps: int,
     """
     success, collided = np.asarray(success, bool), np.asarray(collided, bool)
     fell = np.zeros_like(success) if fell is None else np.broadcast_to(np.asarray(fell, bool), success.shape)
-    moved = np.linalg.norm(positions[:, -1] - positions[:, -1 - freeze_steps], axis=-1)
     failed = ~success
-    frozen = failed & (moved < 0.1)
+    frozen = frozen_mask(success, positions, freeze_steps)
     ends = [end_kind(end_sdf[i], kinds[i], near) for i in range(len(success))]
     count = lambda mask: {k: int(sum(1 for i, e in enumerate(ends) if mask[i] and e == k)) for k in END_KINDS}
     return {"trials": int(len(success)), "failures": int(failed.sum()), "frozen": int(frozen.sum()),
@@ -120,6 +134,45 @@ def sr_by_detour(success, ratios, edges=DETOUR_EDGES) -> dict:
     return out
 
 
+def frozen_view(frozen, rays_m, goal_body, commands, *, fov=(-np.pi / 2, np.pi / 2), head_sweep_m=None) -> dict:
+    """What the frozen failures saw and did at the end, medians over them.
+
+    frozen: (T,) bool; rays_m: (T, R) m, the newest observed rays, fan over ``fov`` rad with
+    the heading at its centre; goal_body: (T, 2) m, the observed goal in the robot frame;
+    commands: (T, W, 3) the saturated commands over the freeze window. With no frozen trial
+    every statistic is None.
+    """
+    frozen = np.asarray(frozen, bool)
+    n = int(frozen.sum())
+    out = {"frozen": n, "head_sweep_m": None if head_sweep_m is None else round(float(head_sweep_m), 3)}
+    keys = ("centre_rays_m", "nearest_front_ray_m", "nearest_ray_m", "goal_dist_m", "goal_off_heading_deg",
+            "goal_within_45deg_share", "mean_abs_command", "max_abs_command")
+    if n == 0:
+        return {**out, **{k: None for k in keys}}
+    rays = np.asarray(rays_m, np.float64)[frozen]
+    angles = np.linspace(fov[0], fov[1], rays.shape[-1])
+    centre = np.argsort(np.abs(angles))[:3]
+    front = np.abs(angles) <= np.pi / 4 + 1e-6
+    goal = np.asarray(goal_body, np.float64)[frozen]
+    off = np.degrees(np.abs(np.arctan2(goal[:, 1], goal[:, 0])))
+    cmd = np.abs(np.asarray(commands, np.float64)[frozen])  # (n, W, 3)
+    r = lambda x: round(float(x), 3)  # noqa: E731
+    per_axis = lambda x: dict(zip(("cx", "cy", "cyaw"), (r(v) for v in np.median(x, axis=0))))  # noqa: E731
+    return {**out, "centre_rays_m": r(np.median(rays[:, centre].mean(-1))),
+            "nearest_front_ray_m": r(np.median(rays[:, front].min(-1))), "nearest_ray_m": r(np.median(rays.min(-1))),
+            "goal_dist_m": r(np.median(np.linalg.norm(goal, axis=-1))), "goal_off_heading_deg": r(np.median(off)),
+            "goal_within_45deg_share": r(np.mean(off <= 45.0)),
+            "mean_abs_command": per_axis(cmd.mean(1)), "max_abs_command": per_axis(cmd.max(1))}
+
+
+def head_sweep(cfg) -> float:
+    """m: how far the expanded collision shape reaches ahead of the trunk centre."""
+    from seanav_jax.envs.base import body_circles
+
+    centers, radii = body_circles(cfg.env, expanded=True)
+    return float(np.max(centers[:, 0] + radii))
+
+
 def flat_seeds(tree):
     """Every leaf of (S, N, ...) as a NumPy array of (S * N, ...): seeds and trials in one axis."""
     return jax.tree.map(lambda x: np.asarray(x).reshape((-1,) + np.shape(x)[2:]), tree)
@@ -128,15 +181,17 @@ def flat_seeds(tree):
 @functools.lru_cache(maxsize=4)  # one compiled runner per (config, horizon), as evaluate's callers keep theirs
 def failure_runner(cfg, horizon_s: float):
     """A jitted ``run(params_S, scenes_SN, trials_SN, keys_S)`` -> (TrialOutcome (S, N),
-    positions (S, N, M, 2) every SAMPLE_EVERY steps, final positions (S, N, 2)): the rollout of
-    ``evaluate.make_trial_runner``, with the trunk's positions kept."""
+    positions (S, N, M, 2) and saturated commands (S, N, M, 3) every SAMPLE_EVERY steps, final
+    positions (S, N, 2), final Observation (S, N, ...)): the rollout of
+    ``evaluate.make_trial_runner``, with the trunk's positions and commands kept."""
     from seanav_jax.experiments.evaluate import seed_rollout
 
-    one_seed = seed_rollout(cfg, horizon_s, record=lambda s: s.data.qpos[:, :2])
+    one_seed = seed_rollout(cfg, horizon_s, record=lambda s: (s.data.qpos[:, :2], s.prev_action))
 
     def run(params, scenes, trials, key):
-        outcome, states, xy = one_seed(params, scenes, trials, key)
-        return outcome, jnp.swapaxes(xy[SAMPLE_EVERY - 1::SAMPLE_EVERY], 0, 1), states.data.qpos[:, :2]
+        outcome, states, (xy, cmd) = one_seed(params, scenes, trials, key)
+        every = lambda x: jnp.swapaxes(x[SAMPLE_EVERY - 1::SAMPLE_EVERY], 0, 1)  # noqa: E731
+        return outcome, every(xy), every(cmd), states.data.qpos[:, :2], states.obs
 
     return jax.jit(jax.vmap(run))
 
@@ -156,14 +211,18 @@ def failure_report(params, cfg, difficulties, trials: int, seeds: int, horizon_s
     out = {}
     for d in difficulties:
         scenes, trials_, _ = difficulty_suites(d, trials, seeds, cfg.env.scene)
-        outcome, xy, end = jax.device_get(run(p, scenes, trials_, jax.random.split(jax.random.PRNGKey(seed), seeds)))
+        outcome, xy, cmd, end, obs = jax.device_get(run(p, scenes, trials_, jax.random.split(jax.random.PRNGKey(seed), seeds)))
         end_sdf = np.asarray(sdf(jnp.asarray(end), scenes.obstacles))
         host_scenes, host_trials = flat_seeds(jax.device_get((scenes, trials_)))
         kinds = obstacle_kinds(host_scenes.obstacles, N_WALLS)
         fell = np.broadcast_to(np.asarray(outcome.fell), np.shape(outcome.success))
-        success, collided, xy, end_sdf, fell = flat_seeds((outcome.success, outcome.collided, xy, end_sdf, fell))
+        success, collided, xy, cmd, end_sdf, fell, obs = flat_seeds(
+            (outcome.success, outcome.collided, xy, cmd, end_sdf, fell, obs))
         counts = classify(success, collided, xy, end_sdf, kinds, freeze_steps=freeze_steps, near=near, fell=fell)
-        out[d] = {"SR": round(100.0 * float(np.mean(success)), 2), "seeds": seeds, **counts,
+        frozen = frozen_mask(success, xy, freeze_steps)
+        view = frozen_view(frozen, np.exp(obs.rays[:, -1]), obs.goal, cmd[:, -freeze_steps:],
+                           fov=cfg.env.sensor.fov, head_sweep_m=head_sweep(cfg))
+        out[d] = {"SR": round(100.0 * float(np.mean(success)), 2), "seeds": seeds, **counts, "frozen_view": view,
                   "by_detour": sr_by_detour(success, detour_ratios(host_scenes, host_trials))}
     return out
 
@@ -176,6 +235,15 @@ def format_report(report: dict) -> str:
             continue
         near = " / ".join(f"{r['end_near'][k]} ({r['frozen_end_near'][k]})" for k in END_KINDS)
         lines.append(f"{d:<8}{r['SR']:7.2f}{r['failures']:6d}{r['frozen']:8d}{r['collided']:10d}{r['fell']:6d}  {near}")
+    for d, r in report.items():
+        v = r.get("frozen_view") if d != "provenance" else None
+        if v and v["frozen"]:
+            c, m = v["mean_abs_command"], v["max_abs_command"]
+            lines.append(f"{d:<8}frozen, medians: centre rays {v['centre_rays_m']:.2f} m, nearest within 45 deg "
+                         f"{v['nearest_front_ray_m']:.2f} m (head sweeps {v['head_sweep_m']:.3f} m), nearest "
+                         f"{v['nearest_ray_m']:.2f} m; goal {v['goal_dist_m']:.1f} m, {v['goal_off_heading_deg']:.0f} deg "
+                         f"off ({100 * v['goal_within_45deg_share']:.0f} % within 45); |command| mean (max) "
+                         + ", ".join(f"{k} {c[k]:.2f} ({m[k]:.2f})" for k in ("cx", "cy", "cyaw")))
     for d, r in report.items():
         if d != "provenance" and "by_detour" in r:
             bins = ", ".join(f"{k}: {'-' if v['SR'] is None else format(v['SR'], '.0f')} ({v['trials']})"
