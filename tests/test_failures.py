@@ -64,7 +64,8 @@ def test_frozen_view_by_hand():
     assert v["max_abs_command"] == {"cx": 0.03, "cy": 0.01, "cyaw": 0.06}
     assert v["mean_abs_command"] == pytest.approx({"cx": 0.0075, "cy": 0.0025, "cyaw": 0.015}, abs=1e-3)
     none = failures.frozen_view([False, False, False], rays, goal, commands)
-    assert none["frozen"] == 0 and none["centre_rays_m"] is None and none["max_abs_command"] is None is none["mean_abs_command"]
+    assert none["frozen"] == 0
+    assert all(none[k] is None for k in ("centre_rays_m", "goal_off_heading_deg", "mean_abs_command", "max_abs_command"))
 
 
 def test_head_sweep_is_the_expanded_head():
