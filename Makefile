@@ -23,9 +23,15 @@ train: install
 # Two pytest workers (pytest-xdist): the suite is bound by single-threaded XLA compiles, so
 # two processes on the 2-core CI machine take it from ~18 to ~13 min. TEST_WORKERS=0 runs in
 # one process. No GPU memory preallocation, so that two workers can share one GPU.
+# The workers and the CLI tests' subprocesses share a persistent compilation cache: many tests
+# compile the same tiny programs, and XLA's cache key is the program, so only the first compiles
+# (a fresh cache took the suite from 668 to 601 s on the 2-core machine). Compiles under 0.5 s
+# are not worth a disk write.
 TEST_WORKERS ?= 2
+JAX_CACHE ?= $(CURDIR)/.jax_cache
 test: install
-	XLA_PYTHON_CLIENT_PREALLOCATE=false $(PY) -m pytest -q -n $(TEST_WORKERS) $(ARGS)
+	XLA_PYTHON_CLIENT_PREALLOCATE=false JAX_COMPILATION_CACHE_DIR=$(JAX_CACHE) \
+	JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS=0.5 $(PY) -m pytest -q -n $(TEST_WORKERS) $(ARGS)
 
 evaluate: install
 	$(PY) -m seanav_jax.experiments.evaluate $(ARGS)
