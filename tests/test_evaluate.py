@@ -74,3 +74,40 @@ def test_evaluate_cli_writes_the_json_shape(tmp_path):
         assert set(r["scene_stats"]) == {"coverage", "obstacles"}
     assert {"commit", "command", "device", "wall_s", "date"} <= set(res["provenance"])
     assert res["hard"]["scene_stats"]["coverage"] > res["easy"]["scene_stats"]["coverage"]
+
+
+def test_action_noise_draws_that_many_policy_stds_around_the_mean():
+    from types import SimpleNamespace
+
+    from seanav_jax.experiments.evaluate import evaluation_action
+    from seanav_jax.ppo.networks import policy_log_std, policy_mean
+
+    cfg = PRESETS["tiny"]
+    params = init_policy(jax.random.PRNGKey(3), example_observation(cfg), cfg.ppo.network)
+    params["actor"]["log_std"] = jnp.log(jnp.array([0.5, 0.2, 1.0]))
+    obs = jax.tree.map(lambda x: x + 0.3, example_observation(cfg))
+    state = SimpleNamespace(obs=obs, key=jax.random.PRNGKey(7))
+    mean = policy_mean(params, obs)
+    assert jnp.array_equal(evaluation_action(params, state, 0), mean)  # the default is the mean itself
+    draws = lambda scale: jax.vmap(lambda t: evaluation_action(params, state, t, scale))(jnp.arange(4000))
+    one, two = draws(1.0), draws(2.0)
+    np.testing.assert_allclose(two - mean, 2.0 * (one - mean), rtol=1e-5, atol=1e-6)  # the same draw, scaled
+    z = (one - mean) / jnp.exp(policy_log_std(params))
+    assert np.all(np.abs(np.asarray(z.mean(0))) < 0.06) and np.all(np.abs(np.asarray(z.std(0)) - 1.0) < 0.05)
+    assert abs(float(jnp.corrcoef(z[1:, 0], z[:-1, 0])[0, 1])) < 0.06  # a fresh draw each step
+    other = evaluation_action(params, SimpleNamespace(obs=obs, key=jax.random.PRNGKey(8)), 0, 1.0)
+    assert not jnp.allclose(other, one[0])  # the env's key decides the draw ...
+    assert jnp.array_equal(evaluation_action(params, state, 0, 1.0), one[0])  # ... and the same key repeats it
+
+
+def test_action_noise_out_of_range_is_a_one_line_error(capsys):
+    import pytest
+
+    from seanav_jax.experiments import evaluate
+
+    for bad in ("-0.5", "nan", "11"):
+        with pytest.raises(SystemExit) as e:
+            evaluate.main(["--difficulty", "easy", "--action-noise", bad])
+        assert e.value.code == 2
+        err = capsys.readouterr().err.strip()
+        assert len(err.splitlines()) == 1 and "--action-noise" in err and "[0, 10]" in err, err

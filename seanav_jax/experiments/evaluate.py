@@ -28,9 +28,10 @@ from seanav_jax.envs.types import Scene, Trial
 from seanav_jax.experiments.cli import ArgumentParser, fail, parse_list
 from seanav_jax.io.policy import SHIPPED_POLICY, PolicyFileError, load_policy
 from seanav_jax.io.provenance import provenance
-from seanav_jax.ppo.networks import policy_mean
+from seanav_jax.ppo.networks import policy_log_std, policy_mean
 
 DIFFICULTY_NAMES = ("easy", "medium", "hard")
+ACTION_NOISE_STREAM = 0x5EA  # folded into the env's key for --action-noise draws, apart from the env's own splits
 
 
 class TrialOutcome(NamedTuple):
@@ -50,8 +51,21 @@ def initial_outcome(horizon_s: float) -> TrialOutcome:
     return TrialOutcome(jnp.bool_(False), jnp.bool_(False), jnp.float32(horizon_s), jnp.float32(0.0), jnp.bool_(False))
 
 
-def trial_step(env: BaseNavEnv, params, state, outcome: TrialOutcome, t):
-    """Control step ``t`` (0-based) of one trial (unbatched) under the policy mean.
+def evaluation_action(params, state, t, action_noise: float = 0.0) -> jax.Array:
+    """The command a trial executes at control step ``t``: the policy mean, plus, when
+    ``action_noise`` > 0, that many of the policy's own standard deviations of Gaussian noise
+    (a draw from the training-time policy at 1.0). (3,) in the action's units (m/s, rad/s).
+    The draw's key is the env state's key folded with a fixed stream and ``t``."""
+    mean = policy_mean(params, state.obs)
+    if action_noise == 0.0:  # a Python float: the mean-only program is the one every result used
+        return mean
+    k = jax.random.fold_in(jax.random.fold_in(state.key, ACTION_NOISE_STREAM), t)
+    return mean + action_noise * jnp.exp(policy_log_std(params)) * jax.random.normal(k, mean.shape, mean.dtype)
+
+
+def trial_step(env: BaseNavEnv, params, state, outcome: TrialOutcome, t, action_noise: float = 0.0):
+    """Control step ``t`` (0-based) of one trial (unbatched) under ``evaluation_action``
+    (the policy mean unless ``action_noise`` > 0).
 
     Returns (next state, outcome, Transition). The outcome stops changing once the trial
     succeeded or (legged tier) fell; a fall on the step that reaches the goal is a fall. The
@@ -59,7 +73,7 @@ def trial_step(env: BaseNavEnv, params, state, outcome: TrialOutcome, t):
     """
     cfg = env.cfg
     active = ~outcome.success & ~outcome.fell
-    s2, tr = env.physics_step(state, policy_mean(params, state.obs))
+    s2, tr = env.physics_step(state, evaluation_action(params, state, t, action_noise))
     step_len = jnp.linalg.norm(s2.data.qpos[:2] - state.data.qpos[:2])
     fell = active & (tr.metrics["fell"] > 0) if "fell" in tr.metrics else jnp.zeros_like(active)
     newly = active & ~fell & (tr.metrics["goal_dist"] < cfg.d_sigma)
@@ -73,13 +87,14 @@ def trial_step(env: BaseNavEnv, params, state, outcome: TrialOutcome, t):
     return s2, outcome, tr
 
 
-def seed_rollout(cfg: TrainConfig, horizon_s: float, record=None):
+def seed_rollout(cfg: TrainConfig, horizon_s: float, record=None, action_noise: float = 0.0):
     """``one_seed(params, scenes_N, trials_N, key) -> (TrialOutcome (N,), final states, log)``:
     the N trials of one evaluation seed, unjitted. ``record(state) -> pytree`` is kept after
-    every control step (log leaves (T, ...)); None keeps nothing (log None)."""
+    every control step (log leaves (T, ...)); None keeps nothing (log None). ``action_noise``:
+    see ``evaluation_action``."""
     env = make_env(cfg.env)
     n_steps = int(round(horizon_s / cfg.env.dt))
-    step_all = jax.vmap(functools.partial(trial_step, env), in_axes=(None, 0, 0, None))
+    step_all = jax.vmap(functools.partial(trial_step, env, action_noise=action_noise), in_axes=(None, 0, 0, None))
 
     def one_seed(params, scenes, trials, key):
         n = trials.goal.shape[0]
@@ -97,13 +112,14 @@ def seed_rollout(cfg: TrainConfig, horizon_s: float, record=None):
     return one_seed
 
 
-def make_trial_runner(cfg: TrainConfig, horizon_s: float = 20.0):
+def make_trial_runner(cfg: TrainConfig, horizon_s: float = 20.0, action_noise: float = 0.0):
     """A jitted ``run(params_S, scenes_SN, trials_SN, key) -> TrialOutcome (S, N)``.
 
     params_S: policy params with a leading seed axis; scenes/trials: leaves (S, N, ...).
-    The policy acts with its mean command. The env is ``cfg.env.tier``'s (``legged_nav.make_env``).
+    The policy acts with its mean command (``action_noise``: see ``evaluation_action``). The
+    env is ``cfg.env.tier``'s (``legged_nav.make_env``).
     """
-    one_seed = seed_rollout(cfg, horizon_s)
+    one_seed = seed_rollout(cfg, horizon_s, action_noise=action_noise)
     return jax.jit(jax.vmap(lambda *a: one_seed(*a)[0]))
 
 
@@ -194,9 +210,10 @@ def export_path(base: str, name: str, several: bool) -> str:
     return str(b.with_name(f"{b.stem}_{name}{b.suffix}"))
 
 
-def evaluate_policy(params, cfg: TrainConfig, suites: dict, seed: int = 0, horizon_s: float = 20.0) -> dict:
+def evaluate_policy(params, cfg: TrainConfig, suites: dict, seed: int = 0, horizon_s: float = 20.0,
+                    action_noise: float = 0.0) -> dict:
     """Run every suite name -> (scenes, trials, stats) and summarise; params leaves (P, ...)."""
-    runner = make_trial_runner(cfg, horizon_s)
+    runner = make_trial_runner(cfg, horizon_s, action_noise)
     results = {}
     for name, (scenes, trials, stats) in suites.items():
         s = trials.goal.shape[0]
@@ -240,6 +257,9 @@ def build_parser() -> ArgumentParser:
                    help="also write each suite's first arena and trial (seed 0) here; several suites get _<name> appended")
     p.add_argument("--ray-dropout", type=float, default=0.0, metavar="P",
                    help="sparse lidar: each ray misses (reads the 5 m range) with probability P per refresh (default 0)")
+    p.add_argument("--action-noise", type=float, default=0.0, metavar="S",
+                   help="add S x the policy's own std of Gaussian noise to its mean command (1 = sample as in "
+                        "training; default 0, the mean, as every committed result)")
     p.add_argument("--tier", choices=TIERS, default=None,
                    help="dynamics tier (default: the one the policy was trained on; base for the shipped policy)")
     p.add_argument("--loco-policy", default=None, metavar="PATH",
@@ -253,6 +273,8 @@ def main(argv=None) -> int:
         fail("--trials and --seeds must be >= 1 and --horizon > 0")
     if not 0.0 <= args.ray_dropout < 1.0:
         fail(f"--ray-dropout {args.ray_dropout} is not a probability in [0, 1)")
+    if not 0.0 <= args.action_noise <= 10.0:
+        fail(f"--action-noise {args.action_noise} is not a multiple of the policy's std in [0, 10]")
     names = parse_list(args.difficulty, DIFFICULTY_NAMES, "--difficulty") if args.difficulty else (
         [] if args.scene else list(DIFFICULTY_NAMES))
     out = Path(args.json) if args.json else None
@@ -296,9 +318,11 @@ def main(argv=None) -> int:
         except SceneFormatError as e:
             fail(str(e))
         suites[name] = (scenes, trials, stats)
-    results = evaluate_policy(params, cfg, suites, seed=args.seed, horizon_s=args.horizon)
+    results = evaluate_policy(params, cfg, suites, seed=args.seed, horizon_s=args.horizon,
+                              action_noise=args.action_noise)
     results["provenance"] = provenance(time.time() - t0, policy=str(args.policy), seed=args.seed,
                                        tier=cfg.env.tier, trained_tier=trained_tier, ray_dropout=args.ray_dropout,
+                                       action_noise=args.action_noise,
                                        **({"walker": walker} if walker else {}))
     print(format_table(results, falls=cfg.env.tier == "legged"))
     if out is not None:
