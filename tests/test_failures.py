@@ -111,11 +111,26 @@ def test_its_trials_are_evaluates():
     assert ratios.shape == (8,) and np.all(ratios >= 0.99)  # a path is never shorter than the straight line
 
 
+def test_with_action_noise_its_trials_are_still_evaluates():
+    params, cfg, _ = load_policy(SHIPPED_POLICY)
+    scenes, trials, _ = evaluate.difficulty_suites("easy", 4, 1, cfg.env.scene)
+    p = jax.tree.map(lambda x: x[:1], params)
+    keys = jax.random.split(jax.random.PRNGKey(3), 1)
+    ours, xy, cmd, _, _ = failures.failure_runner(cfg, 2.0, 1.0)(p, scenes, trials, keys)
+    ref, ref_states, _ = jax.vmap(evaluate.seed_rollout(cfg, 2.0, action_noise=1.0))(p, scenes, trials, keys)
+    # the same draws and steps; jitted and unjitted programs fuse differently, so up to float rounding
+    np.testing.assert_allclose(np.asarray(ours.path_length), np.asarray(ref.path_length), rtol=1e-5)
+    np.testing.assert_allclose(np.asarray(xy[:, :, -1]), np.asarray(ref_states.data.qpos[..., :2]), rtol=1e-5, atol=1e-5)
+    _, xy0, cmd0, _, _ = failures.failure_runner(cfg, 2.0)(p, scenes, trials, keys)
+    assert not np.allclose(np.asarray(cmd), np.asarray(cmd0))  # the noise reaches the executed command
+
+
 @pytest.mark.parametrize("argv, says", [
     (["--difficulty", "extreme"], "valid: easy, medium, hard"),
     (["--trials", "0"], "positive integer"),
     (["--near", "-1"], "positive number"),
     (["--freeze-s", "30"], "longer than --horizon"),
+    (["--action-noise", "-1"], "in [0, 10]"),
     (["--policy", "/nonexistent.npz"], "does not exist"),
 ])
 def test_bad_input_is_one_line_and_exit_2(argv, says, capsys):

@@ -179,14 +179,16 @@ def flat_seeds(tree):
 
 
 @functools.lru_cache(maxsize=4)  # one compiled runner per (config, horizon), as evaluate's callers keep theirs
-def failure_runner(cfg, horizon_s: float):
+def failure_runner(cfg, horizon_s: float, action_noise: float = 0.0):
     """A jitted ``run(params_S, scenes_SN, trials_SN, keys_S)`` -> (TrialOutcome (S, N),
     positions (S, N, M, 2) and saturated commands (S, N, M, 3) every SAMPLE_EVERY steps, final
     positions (S, N, 2), final Observation (S, N, ...)): the rollout of
-    ``evaluate.make_trial_runner``, with the trunk's positions and commands kept."""
+    ``evaluate.make_trial_runner`` (``action_noise`` as there), with the trunk's positions and
+    commands kept."""
     from seanav_jax.experiments.evaluate import seed_rollout
 
-    one_seed = seed_rollout(cfg, horizon_s, record=lambda s: (s.data.qpos[:, :2], s.prev_action))
+    one_seed = seed_rollout(cfg, horizon_s, record=lambda s: (s.data.qpos[:, :2], s.prev_action),
+                            action_noise=action_noise)
 
     def run(params, scenes, trials, key):
         outcome, states, (xy, cmd) = one_seed(params, scenes, trials, key)
@@ -197,13 +199,13 @@ def failure_runner(cfg, horizon_s: float):
 
 
 def failure_report(params, cfg, difficulties, trials: int, seeds: int, horizon_s: float, seed: int,
-                   freeze_s: float, near: float) -> dict:
+                   freeze_s: float, near: float, action_noise: float = 0.0) -> dict:
     """Per difficulty: SR (%) and ``classify``'s counts, summed over the evaluation seeds."""
     from seanav_jax.envs import geometry
     from seanav_jax.envs.scenes import N_WALLS
     from seanav_jax.experiments.evaluate import difficulty_suites
 
-    run = failure_runner(cfg, horizon_s)
+    run = failure_runner(cfg, horizon_s, action_noise)
     freeze_steps = max(1, int(round(freeze_s / cfg.env.dt / SAMPLE_EVERY)))
     n_policy = jax.tree.leaves(params)[0].shape[0]
     p = jax.tree.map(lambda x: x[jnp.arange(seeds) % n_policy], params)
@@ -262,12 +264,15 @@ def build_parser() -> ArgumentParser:
     p.add_argument("--seed", type=int, default=0, help="PRNG seed of the rollouts' noise (as evaluate's --seed)")
     p.add_argument("--freeze-s", type=float, default=4.0, help="a failure is frozen if it moved < 0.1 m in its last S s")
     p.add_argument("--near", type=float, default=0.6, help="m: how close the end must be to count as near something")
+    p.add_argument("--action-noise", type=float, default=0.0, metavar="S",
+                   help="as evaluate's: S x the policy's std of Gaussian noise on its mean command (default 0)")
     p.add_argument("--json", default=None, metavar="OUT", help="write the report JSON here")
     return p
 
 
 def main(argv=None) -> int:
     from seanav_jax.envs.scenes import DIFFICULTIES
+    from seanav_jax.experiments.evaluate import ACTION_NOISE_MAX, action_noise_error
 
     args = build_parser().parse_args(argv)
     difficulties = parse_list(args.difficulty, tuple(DIFFICULTIES), "--difficulty")
@@ -277,14 +282,16 @@ def main(argv=None) -> int:
     for flag, value in (("--horizon", args.horizon), ("--freeze-s", args.freeze_s), ("--near", args.near)):
         if not (value > 0 and np.isfinite(value)):
             fail(f"{flag} {value}: must be a positive number of {'m' if flag == '--near' else 's'}", PROG)
+    if not 0.0 <= args.action_noise <= ACTION_NOISE_MAX:
+        fail(action_noise_error(args.action_noise), PROG)
     if args.freeze_s > args.horizon:
         fail(f"--freeze-s {args.freeze_s} is longer than --horizon {args.horizon}", PROG)
     params, cfg, _ = load_policy_or_fail(args.policy)
     t0 = time.time()
     report = failure_report(params, cfg, difficulties, args.trials, args.seeds, args.horizon, args.seed,
-                            args.freeze_s, args.near)
+                            args.freeze_s, args.near, args.action_noise)
     report["provenance"] = {**provenance(time.time() - t0, policy=args.policy), "seed": args.seed,
-                            "freeze_s": args.freeze_s, "near_m": args.near}
+                            "freeze_s": args.freeze_s, "near_m": args.near, "action_noise": args.action_noise}
     print(format_report(report))
     if args.json:
         Path(args.json).parent.mkdir(parents=True, exist_ok=True)
