@@ -178,7 +178,7 @@ def flat_seeds(tree):
     return jax.tree.map(lambda x: np.asarray(x).reshape((-1,) + np.shape(x)[2:]), tree)
 
 
-@functools.lru_cache(maxsize=4)  # one compiled runner per (config, horizon), as evaluate's callers keep theirs
+@functools.lru_cache(maxsize=4)  # one compiled runner per (config, horizon, noise), as evaluate's callers keep theirs
 def failure_runner(cfg, horizon_s: float, action_noise: float = 0.0):
     """A jitted ``run(params_S, scenes_SN, trials_SN, keys_S)`` -> (TrialOutcome (S, N),
     positions (S, N, M, 2) and saturated commands (S, N, M, 3) every SAMPLE_EVERY steps, final
