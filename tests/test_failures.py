@@ -121,7 +121,7 @@ def test_with_action_noise_its_trials_are_still_evaluates():
     # the same draws and steps; jitted and unjitted programs fuse differently, so up to float rounding
     np.testing.assert_allclose(np.asarray(ours.path_length), np.asarray(ref.path_length), rtol=1e-5)
     np.testing.assert_allclose(np.asarray(xy[:, :, -1]), np.asarray(ref_states.data.qpos[..., :2]), rtol=1e-5, atol=1e-5)
-    _, xy0, cmd0, _, _ = failures.failure_runner(cfg, 2.0)(p, scenes, trials, keys)
+    _, _, cmd0, _, _ = failures.failure_runner(cfg, 2.0)(p, scenes, trials, keys)
     assert not np.allclose(np.asarray(cmd), np.asarray(cmd0))  # the noise reaches the executed command
 
 

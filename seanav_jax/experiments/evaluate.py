@@ -35,8 +35,10 @@ ACTION_NOISE_STREAM = 0x5EA  # folded into the env's key for --action-noise draw
 ACTION_NOISE_MAX = 10.0  # policy stds; more only saturates the command
 
 
-def action_noise_error(value: float) -> str:
-    """The one-line error for an --action-noise outside [0, ACTION_NOISE_MAX] (or NaN)."""
+def action_noise_error(value: float) -> str | None:
+    """None for a valid --action-noise, else the one-line error (outside [0, ACTION_NOISE_MAX], or NaN)."""
+    if 0.0 <= value <= ACTION_NOISE_MAX:
+        return None
     return f"--action-noise {value} is not a multiple of the policy's std in [0, {ACTION_NOISE_MAX:g}]"
 
 
@@ -279,8 +281,8 @@ def main(argv=None) -> int:
         fail("--trials and --seeds must be >= 1 and --horizon > 0")
     if not 0.0 <= args.ray_dropout < 1.0:
         fail(f"--ray-dropout {args.ray_dropout} is not a probability in [0, 1)")
-    if not 0.0 <= args.action_noise <= ACTION_NOISE_MAX:
-        fail(action_noise_error(args.action_noise))
+    if error := action_noise_error(args.action_noise):
+        fail(error)
     names = parse_list(args.difficulty, DIFFICULTY_NAMES, "--difficulty") if args.difficulty else (
         [] if args.scene else list(DIFFICULTY_NAMES))
     out = Path(args.json) if args.json else None

@@ -272,7 +272,7 @@ def build_parser() -> ArgumentParser:
 
 def main(argv=None) -> int:
     from seanav_jax.envs.scenes import DIFFICULTIES
-    from seanav_jax.experiments.evaluate import ACTION_NOISE_MAX, action_noise_error
+    from seanav_jax.experiments.evaluate import action_noise_error
 
     args = build_parser().parse_args(argv)
     difficulties = parse_list(args.difficulty, tuple(DIFFICULTIES), "--difficulty")
@@ -282,8 +282,8 @@ def main(argv=None) -> int:
     for flag, value in (("--horizon", args.horizon), ("--freeze-s", args.freeze_s), ("--near", args.near)):
         if not (value > 0 and np.isfinite(value)):
             fail(f"{flag} {value}: must be a positive number of {'m' if flag == '--near' else 's'}", PROG)
-    if not 0.0 <= args.action_noise <= ACTION_NOISE_MAX:
-        fail(action_noise_error(args.action_noise), PROG)
+    if error := action_noise_error(args.action_noise):
+        fail(error, PROG)
     if args.freeze_s > args.horizon:
         fail(f"--freeze-s {args.freeze_s} is longer than --horizon {args.horizon}", PROG)
     params, cfg, _ = load_policy_or_fail(args.policy)
