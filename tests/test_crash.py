@@ -75,9 +75,11 @@ def _leaves(path):
 def test_sigkill_mid_write_then_sigint_then_resume_bitwise(tmp_path):
     cache, run, ref = tmp_path / "cache", tmp_path / "run", tmp_path / "ref"
 
-    # 1. SIGKILL while checkpoint 3's .npz is half written (the write stalls there on purpose);
-    #    the uninterrupted reference run compiles alongside
+    # 1. SIGKILL while checkpoint 3's .npz is half written (the write stalls there on purpose).
+    #    The uninterrupted reference run starts first; once it has saved a checkpoint its
+    #    programs are in the cache, and the runs after it load them instead of compiling.
     ref_proc = _start(ARGS + ["--run-dir", str(ref)], cache, tmp_path)
+    _wait_for(ref_proc, lambda: _step(ref) >= 1, "the reference run's first checkpoint")
     p = _start(ARGS + ["--run-dir", str(run)], cache, tmp_path, **{STALL_ENV: "ckpt_000000003.npz"})
     ckpts = run / "checkpoints"
     _wait_for(p, lambda: _half_written(ckpts, "ckpt_000000003.npz"), "the stalled write")
