@@ -3,7 +3,7 @@ SIGKILL in the middle of a run, during a checkpoint write (the worst moment: the
 logged, its checkpoint half written), then SIGINT, and --resume after each. The resumed run
 loses at most the chunk in flight and ends bitwise equal to a run never interrupted.
 
-The processes share a persistent compilation cache, so that only the first ones compile.
+The processes share a persistent compilation cache: the reference run compiles, the rest load.
 """
 import os
 import signal
