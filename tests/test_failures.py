@@ -131,6 +131,7 @@ def test_with_action_noise_its_trials_are_still_evaluates():
     (["--near", "-1"], "positive number"),
     (["--freeze-s", "30"], "longer than --horizon"),
     (["--action-noise", "-1"], "in [0, 10]"),
+    (["--arena-gap", "2"], "in [0, 1] m"),
     (["--policy", "/nonexistent.npz"], "does not exist"),
 ])
 def test_bad_input_is_one_line_and_exit_2(argv, says, capsys):

@@ -306,3 +306,42 @@ def test_training_room_obstacle_gap_keeps_obstacles_apart():
     assert np.all(summed <= 0.15 * 64.0 + 1e-4) and summed.mean() > 0.5 * 0.15 * 64.0
     for x, y in zip(jax.tree.leaves(sep), jax.tree.leaves(_rooms(keys, cfg)[0])):  # same keys, same rooms
         np.testing.assert_array_equal(x, y)
+
+
+def _boundary_points(o, i, n=64):
+    """(n, 2) points on obstacle i's outline: a circle's rim or a box's four sides."""
+    c, h, yaw = np.asarray(o.center[i]), np.asarray(o.half[i]), float(o.yaw[i])
+    t = np.linspace(0.0, 1.0, n // 4, endpoint=False)
+    if bool(o.is_circle[i]):
+        a = np.linspace(0.0, 2 * np.pi, n, endpoint=False)
+        return c + h[0] * np.stack([np.cos(a), np.sin(a)], -1)
+    hx, hy = h
+    local = np.concatenate([np.stack([-hx + 2 * hx * t, -hy + 0 * t], -1), np.stack([hx + 0 * t, -hy + 2 * hy * t], -1),
+                            np.stack([hx - 2 * hx * t, hy + 0 * t], -1), np.stack([-hx + 0 * t, hy - 2 * hy * t], -1)])
+    rot = np.array([[np.cos(yaw), -np.sin(yaw)], [np.sin(yaw), np.cos(yaw)]])
+    return c + local @ rot.T
+
+
+def _nearest_neighbour_gaps(scene):
+    """Per box or pillar of an arena: its distance (m) to the nearest other obstacle, arena walls aside."""
+    o = scene.obstacles
+    active, thin = np.asarray(o.active), np.asarray(o.half).min(-1) <= 0.05 + 1e-6
+    gaps = []
+    for i in np.flatnonzero(active & ~thin):
+        if i < scenes.N_WALLS:
+            continue
+        others = o._replace(active=jnp.asarray(active & (np.arange(K) != i) & (np.arange(K) >= scenes.N_WALLS)))
+        gaps.append(float(geometry.scene_sdf(jnp.asarray(_boundary_points(o, i)), others).min()))
+    return np.array(gaps)
+
+
+def test_eval_arena_gap_keeps_boxes_and_pillars_apart():
+    # Placement works on a 0.05 m grid, so a gap holds to within one cell; the default 0.05 m
+    # gap leaves neighbours closer than 0.4 m (so the check can fail). The coverage still
+    # meets medium's target.
+    wide = [scenes.eval_arena(s, "medium", CFG, min_gap=0.4)[0] for s in range(3)]
+    default = [scenes.eval_arena(s, "medium", CFG)[0] for s in range(3)]
+    assert min(_nearest_neighbour_gaps(a).min() for a in wide) >= 0.4 - 0.05 - 1e-3
+    assert min(_nearest_neighbour_gaps(a).min() for a in default) < 0.4 - 0.05 and scenes.ARENA_GAP == 0.05
+    for a in wide:
+        assert abs(scenes.coverage(a) - 0.12) <= scenes.COVERAGE_TOLERANCE * 0.12 + 0.005, scenes.coverage(a)

@@ -23,6 +23,10 @@ from seanav_jax.envs.types import PARK_XY, Obstacles, Scene, Trial, empty_obstac
 N_WALLS = 4
 DIFFICULTIES = {"easy": 0.05, "medium": 0.12, "hard": 0.20}  # target floor coverage
 TRAPS = {"easy": 0, "medium": 2, "hard": 3}  # concave U/L wall traps per evaluation arena
+# OPEN: the paper gives no arena parameters. Boxes and pillars of the evaluation arenas keep at
+# least this many m from each other, so neighbours can close a passage (evaluate --arena-gap).
+ARENA_GAP = 0.05
+COVERAGE_TOLERANCE = 0.05  # relative: an arena's coverage is within +-5 % of its difficulty's target
 
 
 # --------------------------------------------------------------------------- shared parts
@@ -375,8 +379,8 @@ def _eval_layout(rng: np.random.Generator, target: float, n_traps: int, scene_cf
 def eval_arena(seed: int, difficulty: str, scene_cfg: SceneConfig = SceneConfig(), n_trials: int = 1, *,
                size: float = 10.0, min_distance: float = 6.0, clearance: float = 0.5, radius: float = 0.3,
                resolution: float = 0.05, box_side=(0.5, 1.3), pillar_radius=(0.15, 0.35),
-               box_fraction: float = 0.75, min_gap: float = 0.05, trap_gap: float = 0.3,
-               trap_segment=(1.0, 3.0), trap_thickness: float = 0.1, tolerance: float = 0.05,
+               box_fraction: float = 0.75, min_gap: float = ARENA_GAP, trap_gap: float = 0.3,
+               trap_segment=(1.0, 3.0), trap_thickness: float = 0.1, tolerance: float = COVERAGE_TOLERANCE,
                max_attempts: int = 3000, max_resamples: int = 20) -> tuple[Scene, Trial]:
     """One evaluation arena of ``difficulty`` (easy/medium/hard) and n_trials trials, from an int seed.
 

@@ -24,6 +24,7 @@ import numpy as np
 from seanav_jax.config import TIERS, TrainConfig, replace
 from seanav_jax.envs.base import BaseNavEnv
 from seanav_jax.envs.legged_nav import WalkerError, make_env, walker_provenance, with_tier
+from seanav_jax.envs.scenes import ARENA_GAP
 from seanav_jax.envs.types import Scene, Trial
 from seanav_jax.experiments.cli import ArgumentParser, fail, parse_list
 from seanav_jax.io.policy import SHIPPED_POLICY, PolicyFileError, load_policy
@@ -33,6 +34,7 @@ from seanav_jax.ppo.networks import policy_log_std, policy_mean
 DIFFICULTY_NAMES = ("easy", "medium", "hard")
 ACTION_NOISE_STREAM = 0x5EA  # folded into the env's key for --action-noise draws, apart from the env's own splits
 ACTION_NOISE_MAX = 10.0  # policy stds; more only saturates the command
+ARENA_GAP_MAX = 1.0  # m; hard arenas stop packing to their coverage well before this
 
 
 def action_noise_error(value: float) -> str | None:
@@ -156,12 +158,28 @@ def _stack_seeds(items: list[tuple[Scene, Trial]]):
     return jax.tree.map(lambda *xs: jnp.stack([jnp.asarray(x) for x in xs]), *items)
 
 
-def difficulty_suites(difficulty: str, trials: int, seeds: int, scene_cfg) -> tuple[Scene, Trial, dict]:
-    """Arenas and trials for every evaluation seed: leaves (S, N, ...), plus scene stats."""
-    from seanav_jax.envs.scenes import eval_suite, scene_stats
+def arena_gap_error(value: float) -> str | None:
+    """None for a valid --arena-gap (m, in [0, ARENA_GAP_MAX]), else the one-line error."""
+    if 0.0 <= value <= ARENA_GAP_MAX:
+        return None
+    return f"--arena-gap {value} is not a distance in [0, {ARENA_GAP_MAX:g}] m"
 
-    per_seed = [eval_suite(difficulty, trials, seed=1000 + s, scene_cfg=scene_cfg) for s in range(seeds)]
+
+def difficulty_suites(difficulty: str, trials: int, seeds: int, scene_cfg,
+                      arena_gap: float = ARENA_GAP) -> tuple[Scene, Trial, dict]:
+    """Arenas and trials for every evaluation seed: leaves (S, N, ...), plus scene stats.
+
+    arena_gap: m kept between boxes and pillars. Raises ValueError when seed 0's arenas fall
+    short of the difficulty's coverage (a gap too wide to pack them)."""
+    from seanav_jax.envs.scenes import COVERAGE_TOLERANCE, DIFFICULTIES, eval_suite, scene_stats
+
+    per_seed = [eval_suite(difficulty, trials, seed=1000 + s, scene_cfg=scene_cfg, min_gap=arena_gap)
+                for s in range(seeds)]
     stats = scene_stats(per_seed[0][0])
+    least = (1.0 - COVERAGE_TOLERANCE) * DIFFICULTIES[difficulty]
+    if stats["coverage"] < least:
+        raise ValueError(f"the {difficulty} arenas with a {arena_gap:g} m gap reach {100 * stats['coverage']:.1f} % "
+                         f"coverage, short of {100 * least:.1f} %; use a smaller --arena-gap")
     scenes, trials_ = _stack_seeds(per_seed)
     return scenes, trials_, stats
 
@@ -268,6 +286,8 @@ def build_parser() -> ArgumentParser:
     p.add_argument("--action-noise", type=float, default=0.0, metavar="S",
                    help="add S x the policy's own std of Gaussian noise to its mean command (1 = sample as in "
                         "training; default 0, the mean, as every committed result)")
+    p.add_argument("--arena-gap", type=float, default=ARENA_GAP, metavar="M",
+                   help=f"m kept between the arenas' boxes and pillars (default {ARENA_GAP:g}; the paper gives none)")
     p.add_argument("--tier", choices=TIERS, default=None,
                    help="dynamics tier (default: the one the policy was trained on; base for the shipped policy)")
     p.add_argument("--loco-policy", default=None, metavar="PATH",
@@ -282,6 +302,8 @@ def main(argv=None) -> int:
     if not 0.0 <= args.ray_dropout < 1.0:
         fail(f"--ray-dropout {args.ray_dropout} is not a probability in [0, 1)")
     if error := action_noise_error(args.action_noise):
+        fail(error)
+    if error := arena_gap_error(args.arena_gap):
         fail(error)
     names = parse_list(args.difficulty, DIFFICULTY_NAMES, "--difficulty") if args.difficulty else (
         [] if args.scene else list(DIFFICULTY_NAMES))
@@ -319,7 +341,10 @@ def main(argv=None) -> int:
     t0 = time.time()
     suites = {}
     for d in names:
-        suites[d] = difficulty_suites(d, args.trials, args.seeds, cfg.env.scene)
+        try:
+            suites[d] = difficulty_suites(d, args.trials, args.seeds, cfg.env.scene, args.arena_gap)
+        except ValueError as e:
+            fail(str(e))
     for path in args.scene:
         try:
             name, scenes, trials, stats = file_suites(path, args.trials, args.seeds, cfg.env.scene)
@@ -330,7 +355,7 @@ def main(argv=None) -> int:
                               action_noise=args.action_noise)
     results["provenance"] = provenance(time.time() - t0, policy=str(args.policy), seed=args.seed,
                                        tier=cfg.env.tier, trained_tier=trained_tier, ray_dropout=args.ray_dropout,
-                                       action_noise=args.action_noise,
+                                       action_noise=args.action_noise, arena_gap=args.arena_gap,
                                        **({"walker": walker} if walker else {}))
     print(format_table(results, falls=cfg.env.tier == "legged"))
     if out is not None:
@@ -352,7 +377,7 @@ def main(argv=None) -> int:
         policy0 = jax.tree.map(lambda x: np.asarray(x)[0], params)
         for name, (scenes, trials, _) in suites.items():
             if name in names:  # a difficulty: the arena of seed 0's trial 0, with PLOT_TRIALS trials in it
-                scene, tr = eval_arena(trial_seed(1000, 0), name, cfg.env.scene, PLOT_TRIALS)
+                scene, tr = eval_arena(trial_seed(1000, 0), name, cfg.env.scene, PLOT_TRIALS, min_gap=args.arena_gap)
             else:
                 rows = np.concatenate([np.asarray(trials.start[0]), np.asarray(trials.goal[0])], axis=1)
                 keep = np.sort(np.unique(rows, axis=0, return_index=True)[1])[:PLOT_TRIALS]  # files' trials cycle
