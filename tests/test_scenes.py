@@ -311,13 +311,12 @@ def test_training_room_obstacle_gap_keeps_obstacles_apart():
 def _boundary_points(o, i, n=64):
     """(n, 2) points on obstacle i's outline: a circle's rim or a box's four sides."""
     c, h, yaw = np.asarray(o.center[i]), np.asarray(o.half[i]), float(o.yaw[i])
-    t = np.linspace(0.0, 1.0, n // 4, endpoint=False)
     if bool(o.is_circle[i]):
         a = np.linspace(0.0, 2 * np.pi, n, endpoint=False)
         return c + h[0] * np.stack([np.cos(a), np.sin(a)], -1)
-    hx, hy = h
-    local = np.concatenate([np.stack([-hx + 2 * hx * t, -hy + 0 * t], -1), np.stack([hx + 0 * t, -hy + 2 * hy * t], -1),
-                            np.stack([hx - 2 * hx * t, hy + 0 * t], -1), np.stack([-hx + 0 * t, hy - 2 * hy * t], -1)])
+    corners = h * np.array([[-1.0, -1.0], [1.0, -1.0], [1.0, 1.0], [-1.0, 1.0]])
+    t = np.linspace(0.0, 1.0, n // 4, endpoint=False)[:, None]
+    local = np.concatenate([a + t * (b - a) for a, b in zip(corners, np.roll(corners, -1, axis=0))])
     rot = np.array([[np.cos(yaw), -np.sin(yaw)], [np.sin(yaw), np.cos(yaw)]])
     return c + local @ rot.T
 
