@@ -113,15 +113,17 @@ def test_action_noise_out_of_range_is_a_one_line_error(capsys):
         assert len(err.splitlines()) == 1 and "--action-noise" in err and "[0, 10]" in err, err
 
 
-def test_arena_gap_out_of_range_or_too_wide_is_a_one_line_error(capsys, tmp_path):
+def test_arena_gap_or_traps_out_of_range_is_a_one_line_error(capsys, tmp_path):
     import pytest
 
     from seanav_jax.experiments import evaluate
 
     out = tmp_path / "r.json"
-    for bad, says in (("-0.1", "[0, 1] m"), ("nan", "[0, 1] m"), ("0.9", "use a smaller --arena-gap")):
+    for flag, bad, says in (("--arena-gap", "-0.1", "[0, 1] m"), ("--arena-gap", "nan", "[0, 1] m"),
+                            ("--arena-gap", "0.9", "use a smaller --arena-gap"), ("--traps", "-1", "[0, 6]"),
+                            ("--traps", "7", "[0, 6]")):
         with pytest.raises(SystemExit) as e:
-            evaluate.main(["--difficulty", "hard", "--trials", "1", "--seeds", "1", "--arena-gap", bad, "--json", str(out)])
+            evaluate.main(["--difficulty", "hard", "--trials", "1", "--seeds", "1", flag, bad, "--json", str(out)])
         assert e.value.code == 2
         err = capsys.readouterr().err.strip()
         assert len(err.splitlines()) == 1 and says in err, err

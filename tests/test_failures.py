@@ -132,6 +132,7 @@ def test_with_action_noise_its_trials_are_still_evaluates():
     (["--freeze-s", "30"], "longer than --horizon"),
     (["--action-noise", "-1"], "in [0, 10]"),
     (["--arena-gap", "2"], "in [0, 1] m"),
+    (["--traps", "9"], "trap count in [0, 6]"),
     (["--policy", "/nonexistent.npz"], "does not exist"),
 ])
 def test_bad_input_is_one_line_and_exit_2(argv, says, capsys):

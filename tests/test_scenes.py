@@ -344,3 +344,20 @@ def test_eval_arena_gap_keeps_boxes_and_pillars_apart():
     assert min(_nearest_neighbour_gaps(a).min() for a in default) < 0.4 - 0.05 and scenes.ARENA_GAP == 0.05
     for a in wide:
         assert abs(scenes.coverage(a) - 0.12) <= scenes.COVERAGE_TOLERANCE * 0.12 + 0.005, scenes.coverage(a)
+
+
+def test_eval_arena_traps_override_keeps_the_coverage():
+    # Hard arenas without traps: no 0.1 m wall segments, and boxes and pillars make up the
+    # coverage; with 5 traps, at least 10 segments (U traps have 3, L traps 2). Outside
+    # 0..TRAPS_MAX is an error.
+    none = [scenes.eval_arena(s, "hard", CFG, n_traps=0)[0] for s in range(2)]
+    many = [scenes.eval_arena(s, "hard", CFG, n_traps=5)[0] for s in range(2)]
+    assert [_wall_segments(a) for a in none] == [0, 0]
+    assert min(_wall_segments(a) for a in many) >= 10
+    for a in none + many:
+        assert abs(scenes.coverage(a) - 0.20) <= scenes.COVERAGE_TOLERANCE * 0.20 + 0.005, scenes.coverage(a)
+    default, _ = scenes.eval_arena(0, "hard", CFG)
+    same, _ = scenes.eval_arena(0, "hard", CFG, n_traps=scenes.TRAPS["hard"])
+    np.testing.assert_array_equal(np.asarray(default.obstacles.center), np.asarray(same.obstacles.center))
+    with pytest.raises(ValueError, match=f"valid: 0..{scenes.TRAPS_MAX}"):
+        scenes.eval_arena(0, "hard", CFG, n_traps=scenes.TRAPS_MAX + 1)

@@ -23,6 +23,7 @@ from seanav_jax.envs.types import PARK_XY, Obstacles, Scene, Trial, empty_obstac
 N_WALLS = 4
 DIFFICULTIES = {"easy": 0.05, "medium": 0.12, "hard": 0.20}  # target floor coverage
 TRAPS = {"easy": 0, "medium": 2, "hard": 3}  # concave U/L wall traps per evaluation arena
+TRAPS_MAX = 6  # traps an arena may be asked for (evaluate --traps); each takes up to 3 of the K slots
 # OPEN: the paper gives no arena parameters. Boxes and pillars of the evaluation arenas keep at
 # least this many m from each other, so neighbours can close a passage (evaluate --arena-gap).
 ARENA_GAP = 0.05
@@ -381,10 +382,10 @@ def eval_arena(seed: int, difficulty: str, scene_cfg: SceneConfig = SceneConfig(
                resolution: float = 0.05, box_side=(0.5, 1.3), pillar_radius=(0.15, 0.35),
                box_fraction: float = 0.75, min_gap: float = ARENA_GAP, trap_gap: float = 0.3,
                trap_segment=(1.0, 3.0), trap_thickness: float = 0.1, tolerance: float = COVERAGE_TOLERANCE,
-               max_attempts: int = 3000, max_resamples: int = 20) -> tuple[Scene, Trial]:
+               max_attempts: int = 3000, max_resamples: int = 20, n_traps: int | None = None) -> tuple[Scene, Trial]:
     """One evaluation arena of ``difficulty`` (easy/medium/hard) and n_trials trials, from an int seed.
 
-    A walled ``size`` x ``size`` m arena: TRAPS[difficulty] U/L traps of 0.1 m wall
+    A walled ``size`` x ``size`` m arena: ``n_traps`` (default TRAPS[difficulty]) U/L traps of 0.1 m wall
     segments 1-3 m long (``trap_gap`` m from everything), then boxes (sides ``box_side``
     m) and pillars (radius ``pillar_radius`` m), at least ``min_gap`` m apart, until the
     measured coverage is within ``tolerance`` of DIFFICULTIES[difficulty]. Each trial's
@@ -394,10 +395,13 @@ def eval_arena(seed: int, difficulty: str, scene_cfg: SceneConfig = SceneConfig(
     Trial with leaves (n_trials, 3) and (n_trials, 2).
     """
     target = _difficulty_coverage(difficulty)
+    n_traps = TRAPS[difficulty] if n_traps is None else n_traps
+    if not 0 <= n_traps <= TRAPS_MAX:
+        raise ValueError(f"n_traps={n_traps}; valid: 0..{TRAPS_MAX}")
     rng = np.random.default_rng(seed)
     half = size / 2
     for _ in range(max_resamples):
-        layout = _eval_layout(rng, target, TRAPS[difficulty], scene_cfg, half, resolution, box_side,
+        layout = _eval_layout(rng, target, n_traps, scene_cfg, half, resolution, box_side,
                               pillar_radius, box_fraction, min_gap, trap_gap, trap_segment, trap_thickness,
                               tolerance, max_attempts)
         scene = assemble_scene((half, half), *layout, scene_cfg)

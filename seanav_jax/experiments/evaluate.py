@@ -165,21 +165,35 @@ def arena_gap_error(value: float) -> str | None:
     return f"--arena-gap {value} is not a distance in [0, {ARENA_GAP_MAX:g}] m"
 
 
+def traps_error(value: int | None) -> str | None:
+    """None for a valid --traps (None: each difficulty's own, or an int in [0, TRAPS_MAX]), else the one-line error."""
+    from seanav_jax.envs.scenes import TRAPS_MAX
+
+    if value is None or 0 <= value <= TRAPS_MAX:
+        return None
+    return f"--traps {value} is not a trap count in [0, {TRAPS_MAX}]"
+
+
 def difficulty_suites(difficulty: str, trials: int, seeds: int, scene_cfg,
-                      arena_gap: float = ARENA_GAP) -> tuple[Scene, Trial, dict]:
+                      arena_gap: float = ARENA_GAP, traps: int | None = None) -> tuple[Scene, Trial, dict]:
     """Arenas and trials for every evaluation seed: leaves (S, N, ...), plus scene stats.
 
-    arena_gap: m kept between boxes and pillars. Raises ValueError when seed 0's arenas fall
-    short of the difficulty's coverage (a gap too wide to pack them)."""
-    from seanav_jax.envs.scenes import COVERAGE_TOLERANCE, DIFFICULTIES, eval_suite, scene_stats
+    arena_gap: m kept between boxes and pillars; traps: U/L wall traps per arena (None: the
+    difficulty's own, scenes.TRAPS). Boxes and pillars make up the coverage the traps leave.
+    Raises ValueError when seed 0's arenas miss the difficulty's coverage by more than the
+    tolerance (a gap too wide to pack them, or too many traps to fit)."""
+    from seanav_jax.envs.scenes import COVERAGE_TOLERANCE, DIFFICULTIES, TRAPS, eval_suite, scene_stats
 
-    per_seed = [eval_suite(difficulty, trials, seed=1000 + s, scene_cfg=scene_cfg, min_gap=arena_gap)
+    per_seed = [eval_suite(difficulty, trials, seed=1000 + s, scene_cfg=scene_cfg, min_gap=arena_gap, n_traps=traps)
                 for s in range(seeds)]
     stats = scene_stats(per_seed[0][0])
-    least = (1.0 - COVERAGE_TOLERANCE) * DIFFICULTIES[difficulty]
-    if stats["coverage"] < least:
-        raise ValueError(f"the {difficulty} arenas with a {arena_gap:g} m gap reach {100 * stats['coverage']:.1f} % "
-                         f"coverage, short of {100 * least:.1f} %; use a smaller --arena-gap")
+    target = DIFFICULTIES[difficulty]
+    least, most = (1.0 - COVERAGE_TOLERANCE) * target, (1.0 + COVERAGE_TOLERANCE) * target
+    n_traps = TRAPS[difficulty] if traps is None else traps
+    if not least <= stats["coverage"] <= most:
+        raise ValueError(f"the {difficulty} arenas with a {arena_gap:g} m gap and {n_traps} traps reach "
+                         f"{100 * stats['coverage']:.1f} % coverage, outside {100 * least:.1f}-{100 * most:.1f} %; "
+                         "use a smaller --arena-gap or fewer --traps")
     scenes, trials_ = _stack_seeds(per_seed)
     return scenes, trials_, stats
 
@@ -288,6 +302,9 @@ def build_parser() -> ArgumentParser:
                         "training; default 0, the mean, as every committed result)")
     p.add_argument("--arena-gap", type=float, default=ARENA_GAP, metavar="M",
                    help=f"m kept between the arenas' boxes and pillars (default {ARENA_GAP:g}; the paper gives none)")
+    p.add_argument("--traps", type=int, default=None, metavar="N",
+                   help="U/L wall traps per arena, for every difficulty (default: easy 0, medium 2, hard 3; "
+                        "boxes and pillars fill the coverage the traps leave)")
     p.add_argument("--tier", choices=TIERS, default=None,
                    help="dynamics tier (default: the one the policy was trained on; base for the shipped policy)")
     p.add_argument("--loco-policy", default=None, metavar="PATH",
@@ -303,7 +320,7 @@ def main(argv=None) -> int:
         fail(f"--ray-dropout {args.ray_dropout} is not a probability in [0, 1)")
     if error := action_noise_error(args.action_noise):
         fail(error)
-    if error := arena_gap_error(args.arena_gap):
+    if error := arena_gap_error(args.arena_gap) or traps_error(args.traps):
         fail(error)
     names = parse_list(args.difficulty, DIFFICULTY_NAMES, "--difficulty") if args.difficulty else (
         [] if args.scene else list(DIFFICULTY_NAMES))
@@ -342,7 +359,7 @@ def main(argv=None) -> int:
     suites = {}
     for d in names:
         try:
-            suites[d] = difficulty_suites(d, args.trials, args.seeds, cfg.env.scene, args.arena_gap)
+            suites[d] = difficulty_suites(d, args.trials, args.seeds, cfg.env.scene, args.arena_gap, args.traps)
         except ValueError as e:
             fail(str(e))
     for path in args.scene:
@@ -356,6 +373,7 @@ def main(argv=None) -> int:
     results["provenance"] = provenance(time.time() - t0, policy=str(args.policy), seed=args.seed,
                                        tier=cfg.env.tier, trained_tier=trained_tier, ray_dropout=args.ray_dropout,
                                        action_noise=args.action_noise, arena_gap=args.arena_gap,
+                                       traps=args.traps,
                                        **({"walker": walker} if walker else {}))
     print(format_table(results, falls=cfg.env.tier == "legged"))
     if out is not None:
@@ -377,7 +395,8 @@ def main(argv=None) -> int:
         policy0 = jax.tree.map(lambda x: np.asarray(x)[0], params)
         for name, (scenes, trials, _) in suites.items():
             if name in names:  # a difficulty: the arena of seed 0's trial 0, with PLOT_TRIALS trials in it
-                scene, tr = eval_arena(trial_seed(1000, 0), name, cfg.env.scene, PLOT_TRIALS, min_gap=args.arena_gap)
+                scene, tr = eval_arena(trial_seed(1000, 0), name, cfg.env.scene, PLOT_TRIALS, min_gap=args.arena_gap,
+                                       n_traps=args.traps)
             else:
                 rows = np.concatenate([np.asarray(trials.start[0]), np.asarray(trials.goal[0])], axis=1)
                 keep = np.sort(np.unique(rows, axis=0, return_index=True)[1])[:PLOT_TRIALS]  # files' trials cycle

@@ -200,7 +200,8 @@ def failure_runner(cfg, horizon_s: float, action_noise: float = 0.0):
 
 
 def failure_report(params, cfg, difficulties, trials: int, seeds: int, horizon_s: float, seed: int,
-                   freeze_s: float, near: float, action_noise: float = 0.0, arena_gap: float = ARENA_GAP) -> dict:
+                   freeze_s: float, near: float, action_noise: float = 0.0, arena_gap: float = ARENA_GAP,
+                   traps: int | None = None) -> dict:
     """Per difficulty: SR (%) and ``classify``'s counts, summed over the evaluation seeds."""
     from seanav_jax.envs import geometry
     from seanav_jax.envs.scenes import N_WALLS
@@ -213,7 +214,7 @@ def failure_report(params, cfg, difficulties, trials: int, seeds: int, horizon_s
     sdf = jax.jit(jax.vmap(jax.vmap(geometry.obstacle_sdf)))
     out = {}
     for d in difficulties:
-        scenes, trials_, _ = difficulty_suites(d, trials, seeds, cfg.env.scene, arena_gap)
+        scenes, trials_, _ = difficulty_suites(d, trials, seeds, cfg.env.scene, arena_gap, traps)
         outcome, xy, cmd, end, obs = jax.device_get(run(p, scenes, trials_, jax.random.split(jax.random.PRNGKey(seed), seeds)))
         end_sdf = np.asarray(sdf(jnp.asarray(end), scenes.obstacles))
         host_scenes, host_trials = flat_seeds(jax.device_get((scenes, trials_)))
@@ -269,13 +270,15 @@ def build_parser() -> ArgumentParser:
                    help="as evaluate's: S x the policy's std of Gaussian noise on its mean command (default 0)")
     p.add_argument("--arena-gap", type=float, default=ARENA_GAP, metavar="M",
                    help=f"m kept between the arenas' boxes and pillars (as evaluate's --arena-gap; default {ARENA_GAP:g})")
+    p.add_argument("--traps", type=int, default=None, metavar="N",
+                   help="U/L wall traps per arena (as evaluate's --traps; default: the difficulty's own)")
     p.add_argument("--json", default=None, metavar="OUT", help="write the report JSON here")
     return p
 
 
 def main(argv=None) -> int:
     from seanav_jax.envs.scenes import DIFFICULTIES
-    from seanav_jax.experiments.evaluate import action_noise_error, arena_gap_error
+    from seanav_jax.experiments.evaluate import action_noise_error, arena_gap_error, traps_error
 
     args = build_parser().parse_args(argv)
     difficulties = parse_list(args.difficulty, tuple(DIFFICULTIES), "--difficulty")
@@ -287,7 +290,7 @@ def main(argv=None) -> int:
             fail(f"{flag} {value}: must be a positive number of {'m' if flag == '--near' else 's'}", PROG)
     if error := action_noise_error(args.action_noise):
         fail(error, PROG)
-    if error := arena_gap_error(args.arena_gap):
+    if error := arena_gap_error(args.arena_gap) or traps_error(args.traps):
         fail(error, PROG)
     if args.freeze_s > args.horizon:
         fail(f"--freeze-s {args.freeze_s} is longer than --horizon {args.horizon}", PROG)
@@ -295,12 +298,12 @@ def main(argv=None) -> int:
     t0 = time.time()
     try:
         report = failure_report(params, cfg, difficulties, args.trials, args.seeds, args.horizon, args.seed,
-                                args.freeze_s, args.near, args.action_noise, args.arena_gap)
+                                args.freeze_s, args.near, args.action_noise, args.arena_gap, args.traps)
     except ValueError as e:
         fail(str(e), PROG)
     report["provenance"] = {**provenance(time.time() - t0, policy=args.policy), "seed": args.seed,
                             "freeze_s": args.freeze_s, "near_m": args.near, "action_noise": args.action_noise,
-                            "arena_gap_m": args.arena_gap}
+                            "arena_gap_m": args.arena_gap, "traps": args.traps}
     print(format_report(report))
     if args.json:
         Path(args.json).parent.mkdir(parents=True, exist_ok=True)
