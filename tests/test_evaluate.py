@@ -51,6 +51,27 @@ def test_scripted_policy_in_a_known_arena():
     assert 0.9 < res["avg_speed"] < 1.01
 
 
+def test_collision_shape_default_counts_the_default_expanded_head():
+    # A pillar 0.23 m to the side of a straight run: clear of the trunk (0.165 m) and of a
+    # policy's shape without the head's extra 7 cm (0.195 m), inside the default head (0.265 m).
+    from seanav_jax.config import BodyConfig
+    from seanav_jax.experiments.evaluate import with_collision_shape
+
+    quiet = replace(PRESETS["tiny"], env=EnvConfig(randomization=QUIET))
+    cfg = replace(quiet, **{"env.body.head_extra": 0.0})
+    scene, _, _ = load_scene({"arena": {"size": [12.0, 4.0]},
+                              "obstacles": [{"shape": "cylinder", "center": [0.0, 0.43], "radius": 0.2}]}, cfg.env.scene)
+    scenes = jax.tree.map(lambda x: jnp.broadcast_to(x, (1, 1) + x.shape), scene)
+    suite = {"pass": (scenes, Trial(jnp.array([[[-3.0, 0.0, 0.0]]]), jnp.array([[[3.0, 0.0]]])), {})}
+    params = _constant_policy(cfg, [1.0, 0.0, 0.0])
+    own = evaluate_policy(params, cfg, suite, horizon_s=8.0)["pass"]
+    default_cfg = with_collision_shape(cfg, "default")
+    default = evaluate_policy(params, default_cfg, suite, horizon_s=8.0)["pass"]
+    assert (own["SR"], own["CR"]) == (100.0, 0.0) and (default["SR"], default["CR"]) == (100.0, 100.0)
+    assert default_cfg.env.body == BodyConfig() and with_collision_shape(cfg, "policy") is cfg
+    assert replace(default_cfg, env=cfg.env) == cfg  # nothing else changed
+
+
 def test_evaluate_cli_writes_the_json_shape(tmp_path):
     import subprocess
     import sys

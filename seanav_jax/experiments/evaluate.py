@@ -34,6 +34,8 @@ from seanav_jax.ppo.networks import policy_log_std, policy_mean
 DIFFICULTY_NAMES = ("easy", "medium", "hard")
 ACTION_NOISE_STREAM = 0x5EA  # folded into the env's key for --action-noise draws, apart from the env's own splits
 ACTION_NOISE_MAX = 10.0  # policy stds; more only saturates the command
+COLLISION_SHAPES = ("policy", "default")
+SHAPE_FIELDS = ("expand_margin", "head_extra", "head_shift")  # BodyConfig fields that size the expanded shape
 ARENA_GAP_MAX = 1.0  # m; hard arenas stop packing to their coverage well before this
 
 
@@ -163,6 +165,19 @@ def arena_gap_error(value: float) -> str | None:
     if 0.0 <= value <= ARENA_GAP_MAX:
         return None
     return f"--arena-gap {value} is not a distance in [0, {ARENA_GAP_MAX:g}] m"
+
+
+def with_collision_shape(cfg: TrainConfig, shape: str) -> TrainConfig:
+    """The config whose expanded shape CR counts: the policy's own ("policy") or BodyConfig's
+    defaults ("default"), so that policies trained with other expansions compare on one
+    yardstick. The expanded shape changes no observation, physics or command at evaluation."""
+    if shape not in COLLISION_SHAPES:
+        raise ValueError(f"collision shape {shape!r}; valid: {', '.join(COLLISION_SHAPES)}")
+    if shape == "policy":
+        return cfg
+    from seanav_jax.config import BodyConfig
+
+    return replace(cfg, **{f"env.body.{f}": getattr(BodyConfig(), f) for f in SHAPE_FIELDS})
 
 
 def traps_error(value: int | None) -> str | None:
@@ -305,6 +320,9 @@ def build_parser() -> ArgumentParser:
     p.add_argument("--traps", type=int, default=None, metavar="N",
                    help="U/L wall traps per arena, for every difficulty (default: easy 0, medium 2, hard 3; "
                         "boxes and pillars fill the coverage the traps leave)")
+    p.add_argument("--collision-shape", choices=COLLISION_SHAPES, default="policy",
+                   help="the expanded shape whose contacts CR counts: the policy's own (default) or the package's "
+                        "default (BodyConfig), to compare policies trained with other expansions")
     p.add_argument("--tier", choices=TIERS, default=None,
                    help="dynamics tier (default: the one the policy was trained on; base for the shipped policy)")
     p.add_argument("--loco-policy", default=None, metavar="PATH",
@@ -343,6 +361,8 @@ def main(argv=None) -> int:
     except PolicyFileError as e:
         fail(str(e))
     trained_tier = cfg.env.tier
+    trained_shape = {f: getattr(cfg.env.body, f) for f in SHAPE_FIELDS}
+    cfg = with_collision_shape(cfg, args.collision_shape)
     if args.ray_dropout > 0.0:
         cfg = replace(cfg, **{"env.randomization.ray_dropout": args.ray_dropout})
     try:
@@ -373,7 +393,9 @@ def main(argv=None) -> int:
     results["provenance"] = provenance(time.time() - t0, policy=str(args.policy), seed=args.seed,
                                        tier=cfg.env.tier, trained_tier=trained_tier, ray_dropout=args.ray_dropout,
                                        action_noise=args.action_noise, arena_gap=args.arena_gap,
-                                       traps=args.traps,
+                                       traps=args.traps, collision_shape=args.collision_shape,
+                                       collision_shape_m={f: getattr(cfg.env.body, f) for f in SHAPE_FIELDS},
+                                       trained_shape_m=trained_shape,
                                        **({"walker": walker} if walker else {}))
     print(format_table(results, falls=cfg.env.tier == "legged"))
     if out is not None:
