@@ -34,9 +34,9 @@ class BodyConfig:
     # OPEN: the paper shows the expanded shape (Fig. 3) without numbers. We grow every
     # circle by 3 cm and the head circle by 7 cm more: a band that is widest where the
     # robot moves, and small enough that the expanded shape (front 0.455 m, sides 0.195 m
-    # from the centre) fits the 0.5 m clearance that starts are drawn with. The 7 cm is where
-    # the shipped policy freezes beside obstacles; CPU fine-tunes without it do not freeze
-    # (README, 'The head's extra 7 cm'). It stays until a full GPU run confirms that.
+    # from the centre) fits the 0.5 m clearance that starts are drawn with. The shipped policy
+    # freezes with obstacles at the 7 cm extra's reach; CPU fine-tunes without it freeze far
+    # less and collide more (README, 'The head's extra 7 cm'). It stays until a GPU run decides.
     expand_margin: float = 0.03  # m
     head_extra: float = 0.07  # m
     head_shift: float = 0.0  # m
