@@ -35,8 +35,9 @@ class BodyConfig:
     # circle by 3 cm and the head circle by 7 cm more: a band that is widest where the
     # robot moves, and small enough that the expanded shape (front 0.455 m, sides 0.195 m
     # from the centre) fits the 0.5 m clearance that starts are drawn with. The shipped policy
-    # freezes with obstacles at the 7 cm extra's reach; CPU fine-tunes without it freeze far
-    # less and collide more (README, 'The head's extra 7 cm'). It stays until a GPU run decides.
+    # freezes with obstacles at the 7 cm extra's reach. A 2M-step CPU fine-tune without it
+    # froze far less and collided more; at 4M steps it froze again, at its own smaller reach
+    # (README, 'The head's extra 7 cm'). It stays until a GPU run decides.
     expand_margin: float = 0.03  # m
     head_extra: float = 0.07  # m
     head_shift: float = 0.0  # m
