@@ -27,10 +27,16 @@ train: install
 # compile the same tiny programs, and XLA's cache key is the program, so only the first compiles
 # (a fresh cache took the suite from 668 to 601 s on the 2-core machine). Compiles under 0.5 s
 # are not worth a disk write.
+# XLA skips most of its optimisation passes (JAX_DISABLE_MOST_OPTIMIZATIONS) in the tests, as the
+# CLI tests' subprocesses already did: the programs are tiny, so compiling them costs more than
+# running them (24:56 -> 18:57 for the suite on a slow 2-core host). The in-process tests and the
+# subprocesses then also share cache entries. TEST_FAST_COMPILE=0 tests XLA's optimised programs.
 TEST_WORKERS ?= 2
+TEST_FAST_COMPILE ?= 1
 JAX_CACHE ?= $(CURDIR)/.jax_cache
 test: install
 	XLA_PYTHON_CLIENT_PREALLOCATE=false JAX_COMPILATION_CACHE_DIR=$(JAX_CACHE) \
+	JAX_DISABLE_MOST_OPTIMIZATIONS=$(TEST_FAST_COMPILE) \
 	JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS=0.5 $(PY) -m pytest -q -n $(TEST_WORKERS) $(ARGS)
 
 evaluate: install
