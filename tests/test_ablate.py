@@ -170,7 +170,7 @@ def test_resume_of_another_variant_is_refused(tmp_path, capsys):
     _one_line_error(capsys, ["--speed", "low", "--resume", str(tmp_path)], "not trained as --speed low", "a_max")
 
 
-def test_abs_baseline_trains_evaluates_and_writes_results(tmp_path):
+def test_abs_baseline_trains_evaluates_and_writes_results(tmp_path, monkeypatch, capsys):
     """The one tiny end-to-end run of ablate (training dominates: ~1 min on 2 cores)."""
     proc = subprocess.run([sys.executable, "-m", "seanav_jax.experiments.ablate", "--baseline", "abs", "--preset", "tiny",
                            "--seeds", "1", "--trials", "2", "--out", str(tmp_path / "res")],
@@ -187,3 +187,34 @@ def test_abs_baseline_trains_evaluates_and_writes_results(tmp_path):
     assert cfg["env"]["reward"]["late_reach_soft"] == 60.0 and cfg["env"]["reward"]["guide"] == 0.0
     assert cfg["env"]["terminate_on_collision"] is True and cfg["env"]["body"]["expansion"] is False
     assert (tmp_path / "runs" / "baseline_abs" / "policy.npz").exists()
+
+    # --resume of that finished run trains nothing and writes the same results, saying who wrote them
+    def no_training(argv):
+        raise AssertionError(f"train.main({argv}) called for a finished run")
+
+    monkeypatch.setattr(train, "main", no_training)
+    monkeypatch.chdir(tmp_path)
+    argv = ["--baseline", "abs", "--resume", "runs/baseline_abs", "--out", "res2"]
+    monkeypatch.setattr(sys, "argv", ["ablate.py", *argv])  # what provenance reads the command from
+    assert ablate.main(argv) == 0
+    assert "writing its results only" in capsys.readouterr().out
+    again = json.loads((tmp_path / "res2" / "abs.json").read_text())
+    written = again["provenance"].pop("results_written_by")
+    assert again == res and "--resume runs/baseline_abs" in written["command"] and written["commit"]
+
+
+def _eval_json(run_dir, **training):
+    run_dir.mkdir(parents=True, exist_ok=True)
+    (run_dir / "eval.json").write_text(json.dumps({"hard": {}, "provenance": {"training": training}}))
+    return run_dir
+
+
+def test_evaluated_run_needs_every_planned_update(tmp_path):
+    assert ablate.evaluated_run(_eval_json(tmp_path / "a", updates=350, planned_updates=350))
+    assert not ablate.evaluated_run(_eval_json(tmp_path / "b", updates=300, planned_updates=350))  # --finish-early
+    assert not ablate.evaluated_run(_eval_json(tmp_path / "c", updates=0, planned_updates=0))
+    assert not ablate.evaluated_run(_eval_json(tmp_path / "d"))  # an older eval.json without the counts
+    assert not ablate.evaluated_run(tmp_path / "missing")
+    (tmp_path / "e").mkdir()
+    (tmp_path / "e" / "eval.json").write_text("{trunc")
+    assert not ablate.evaluated_run(tmp_path / "e")

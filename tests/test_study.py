@@ -96,3 +96,15 @@ def test_one_tiny_row_runs_and_a_second_call_finds_it_done(tmp_path):
     assert first[0] == "$" and 8.3 <= float(first[first.index("--minutes") + 1]) <= 8.5  # 10 less the evaluation margin
     again = subprocess.run(cmd, capture_output=True, text=True, timeout=300, cwd=tmp_path, env=fast_compile_env())
     assert again.returncode == 0 and "seanav           done" in again.stdout and "1 of 1 rows done" in again.stdout
+
+
+def test_rows_split_the_gpu_memory_unless_told_how():
+    assert study.row_environment(4, {"A": "1"}) == {"A": "1", "XLA_PYTHON_CLIENT_MEM_FRACTION": "0.225"}
+    assert study.row_environment(8, {})["XLA_PYTHON_CLIENT_MEM_FRACTION"] == "0.113"  # 0.9 / 8 = 0.1125
+    assert study.row_environment(1, {}) == {}  # one row keeps JAX's default
+    assert study.row_environment(2, {})["XLA_PYTHON_CLIENT_MEM_FRACTION"] == "0.450"
+    for var, value in (("XLA_PYTHON_CLIENT_MEM_FRACTION", "0.5"), ("XLA_PYTHON_CLIENT_PREALLOCATE", "false")):
+        assert study.row_environment(4, {var: value}) == {var: value}
+    env = {"B": "2"}
+    study.row_environment(4, env)
+    assert env == {"B": "2"}  # a copy

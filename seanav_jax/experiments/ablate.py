@@ -17,7 +17,9 @@ name and config changes under provenance.variant) is written to <out>/<name>.jso
 
 A minutes budget (e.g. 8m) stops training at a chunk boundary; continue with the same
 variant flags and --resume RUN_DIR until the run completes. With a step budget, --minutes M
-ends a session at a chunk boundary before M minutes, and --resume continues it.
+ends a session at a chunk boundary before M minutes, and --resume continues it. --resume of a
+run that trained to the end and was evaluated trains nothing: it writes the results file from
+the run's eval.json (provenance.results_written_by names that command).
 """
 from __future__ import annotations
 
@@ -99,6 +101,17 @@ def budget_arguments(args) -> list[str]:
     return out
 
 
+def evaluated_run(run_dir: Path) -> bool:
+    """True when ``run_dir`` trained every planned update and its final evaluation is in
+    eval.json: resuming it has nothing to train. (A run stopped early by --finish-early has an
+    eval.json too, but fewer updates than planned.)"""
+    try:
+        training = json.loads((run_dir / "eval.json").read_text())["provenance"]["training"]
+        return int(training["updates"]) >= int(training["planned_updates"]) > 0
+    except (OSError, ValueError, KeyError, TypeError):
+        return False
+
+
 def check_resumed_run(run_dir: Path, variant: Variant) -> None:
     """One-line error when the run in ``run_dir`` was not trained as ``variant``."""
     path = run_dir / "config.json"
@@ -155,11 +168,15 @@ def main(argv=None) -> int:
         check_resumed_run(run_dir, variant)
     train_args += budget_arguments(args)
 
-    from seanav_jax.experiments import train
+    evaluated = args.resume and evaluated_run(run_dir)
+    if evaluated:
+        print(f"{run_dir}: trained to the end and evaluated ({run_dir / 'eval.json'}); writing its results only")
+    else:
+        from seanav_jax.experiments import train
 
-    rc = train.main(train_args)
-    if rc != 0:
-        return rc
+        rc = train.main(train_args)
+        if rc != 0:
+            return rc
     if not (run_dir / "eval.json").exists():
         more = f" --minutes {args.minutes:g}" if args.minutes is not None else ""
         print(f"training not complete; continue with: {PROG} {variant_flags(variant)} --resume {run_dir}{more}")
@@ -171,6 +188,10 @@ def main(argv=None) -> int:
     prov["variant"] = {
         "kind": variant.kind, "name": variant.name, "label": variant.label, "run_dir": str(run_dir),
         "tier": tier, "changes": variant.changes}
+    if evaluated:  # this command wrote the file, not the one that trained and evaluated
+        from seanav_jax.io.provenance import provenance
+
+        prov["results_written_by"] = provenance(0.0)
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text(json.dumps(results, indent=1) + "\n")
     print(f"wrote {out}")

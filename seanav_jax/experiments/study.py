@@ -18,6 +18,7 @@ speed_low and budget_study (Table 3).
 from __future__ import annotations
 
 import math
+import os
 import subprocess
 import sys
 import time
@@ -85,6 +86,23 @@ def row_command(row: Row, state: str, *, budget: str, preset: str | None, seeds:
     if minutes is not None:
         argv += ["--minutes", f"{minutes:.2f}"]
     return argv
+
+
+GPU_SHARE = 0.9  # of the GPU's memory, split between the rows running at once
+MEMORY_VARS = ("XLA_PYTHON_CLIENT_MEM_FRACTION", "XLA_PYTHON_CLIENT_PREALLOCATE", "XLA_PYTHON_CLIENT_ALLOCATOR")
+
+
+def row_environment(parallel: int, environ: dict[str, str]) -> dict[str, str]:
+    """The environment of a row's process: ``environ`` with XLA_PYTHON_CLIENT_MEM_FRACTION =
+    min(0.75, 0.9 / parallel), unless it already sets how JAX takes GPU memory.
+
+    Each JAX process takes 75 % of the GPU's memory at its first GPU use by default; with four
+    rows starting at once, the later ones found none left even to create CUDA streams (two of
+    four exited with CUDA_ERROR_OUT_OF_MEMORY on an H200, 2026-12-19). A row needs ~3 GiB."""
+    env = dict(environ)
+    if parallel > 1 and not any(v in environ for v in MEMORY_VARS):
+        env["XLA_PYTHON_CLIENT_MEM_FRACTION"] = f"{min(0.75, GPU_SHARE / parallel):.3f}"
+    return env
 
 
 def parse_rows(text: str) -> list[Row]:
@@ -163,7 +181,8 @@ def main(argv=None) -> int:
         log = open(out / "study_logs" / f"{r.name}.log", "a")
         log.write(f"$ {' '.join(cmd)}\n")
         log.flush()
-        running.append((r, subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT)))
+        running.append((r, subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT,
+                                            env=row_environment(args.parallel, dict(os.environ)))))
         print(f"{time.strftime('%H:%M:%S')} {r.name}: {state}", flush=True)
     reap(True)
     states = {r.name: row_state(r, out) for r in rows}
