@@ -6,10 +6,11 @@ and Table 3, several at once on one GPU, then the report.
 
 Each row is one ``ablate`` (or ``budget_study``) process with the same step --budget, its
 log in <out>/study_logs/<row>.log. A row whose results file exists is done; a row whose run
-directory exists resumes it; the others start. With --minutes M no row starts after M
-minutes, and each started row ends its session at a chunk boundary before M minutes from the
-start of this command (less a margin for its final evaluation), so the command fits one piece
-of a time limit: run it again to continue. Once every row is done, ``report`` writes the
+directory exists resumes it (an ``ablate`` run that finished and was evaluated only gets its
+results file written again); the others start. Rows running at once split the GPU's memory.
+With --minutes M no row starts after M minutes, and each started row ends its session at a
+chunk boundary before M minutes from the start of this command (less a margin for its final
+evaluation), so the command fits one piece of a time limit: run it again to continue. Once every row is done, ``report`` writes the
 tables. --dry-run prints the plan only.
 
 Rows: seanav (--full), the ablations (ablations.ABLATIONS), abs, abs_expansion, speed_high,
