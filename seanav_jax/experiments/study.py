@@ -10,8 +10,8 @@ directory exists resumes it (an ``ablate`` run that finished and was evaluated o
 results file written again); the others start. Rows running at once split the GPU's memory.
 With --minutes M no row starts after M minutes, and each started row ends its session at a
 chunk boundary before M minutes from the start of this command (less a margin for its final
-evaluation), so the command fits one piece of a time limit: run it again to continue. Once every row is done, ``report`` writes the
-tables. --dry-run prints the plan only.
+evaluation), so the command fits one piece of a time limit: run it again to continue. Once
+every row is done, ``report`` writes the tables. --dry-run prints the plan only.
 
 Rows: seanav (--full), the ablations (ablations.ABLATIONS), abs, abs_expansion, speed_high,
 speed_low and budget_study (Table 3).
