@@ -24,7 +24,7 @@ import subprocess
 import sys
 import time
 from pathlib import Path
-from typing import NamedTuple
+from typing import Mapping, NamedTuple
 
 from seanav_jax.experiments.ablations import ABLATIONS
 from seanav_jax.experiments.cli import ArgumentParser, fail
@@ -93,7 +93,7 @@ GPU_SHARE = 0.9  # of the GPU's memory, split between the rows running at once
 MEMORY_VARS = ("XLA_PYTHON_CLIENT_MEM_FRACTION", "XLA_PYTHON_CLIENT_PREALLOCATE", "XLA_PYTHON_CLIENT_ALLOCATOR")
 
 
-def row_environment(parallel: int, environ: dict[str, str]) -> dict[str, str]:
+def row_environment(parallel: int, environ: Mapping[str, str]) -> dict[str, str]:
     """The environment of a row's process: ``environ`` with XLA_PYTHON_CLIENT_MEM_FRACTION =
     min(0.75, 0.9 / parallel), unless it already sets how JAX takes GPU memory.
 
@@ -183,7 +183,7 @@ def main(argv=None) -> int:
         log.write(f"$ {' '.join(cmd)}\n")
         log.flush()
         running.append((r, subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT,
-                                            env=row_environment(args.parallel, dict(os.environ)))))
+                                            env=row_environment(args.parallel, os.environ))))
         print(f"{time.strftime('%H:%M:%S')} {r.name}: {state}", flush=True)
     reap(True)
     states = {r.name: row_state(r, out) for r in rows}
