@@ -51,7 +51,7 @@ def test_scripted_policy_in_a_known_arena():
     assert 0.9 < res["avg_speed"] < 1.01
 
 
-def test_collision_shape_default_counts_the_default_expanded_head():
+def test_collision_shapes_score_own_default_and_footprint():
     # A pillar 0.23 m to the side of a straight run: clear of the trunk (0.165 m) and of a
     # policy's shape without the head's extra 7 cm (0.195 m), inside the default head (0.265 m).
     from seanav_jax.config import BodyConfig
@@ -70,6 +70,11 @@ def test_collision_shape_default_counts_the_default_expanded_head():
     assert (own["SR"], own["CR"]) == (100.0, 0.0) and (default["SR"], default["CR"]) == (100.0, 100.0)
     assert default_cfg.env.body == BodyConfig() and with_collision_shape(cfg, "policy") is cfg
     assert replace(default_cfg, env=cfg.env) == cfg  # nothing else changed
+    # the default head (0.265 m) touches the pillar; the physical footprint (0.165 m) does not
+    footprint_cfg = with_collision_shape(default_cfg, "footprint")
+    footprint = evaluate_policy(params, footprint_cfg, suite, horizon_s=8.0)["pass"]
+    assert (footprint["SR"], footprint["CR"]) == (100.0, 0.0)
+    assert with_collision_shape(footprint_cfg, "default").env.body == BodyConfig()
 
 
 def test_evaluate_cli_writes_the_json_shape(tmp_path):

@@ -4,7 +4,8 @@
 
 A trial succeeds when the robot comes within d_sigma = 0.5 m of the goal before 20 s and
 times out otherwise (SR + TR = 100); CR counts trials with any contact of the expanded
-collision shape before the trial ended, whatever its outcome. Seed i uses the policy's
+collision shape (the policy's own unless --collision-shape names another) before the trial
+ended, whatever its outcome. Seed i uses the policy's
 seed i % S and its own set of trials; figures are mean +- std over seeds. The trials of
 all seeds run in one jitted, vmapped rollout of a fixed horizon with masks.
 """
@@ -34,7 +35,7 @@ from seanav_jax.ppo.networks import policy_log_std, policy_mean
 DIFFICULTY_NAMES = ("easy", "medium", "hard")
 ACTION_NOISE_STREAM = 0x5EA  # folded into the env's key for --action-noise draws, apart from the env's own splits
 ACTION_NOISE_MAX = 10.0  # policy stds; more only saturates the command
-COLLISION_SHAPES = ("policy", "default")
+COLLISION_SHAPES = ("policy", "default", "footprint")
 SHAPE_FIELDS = ("expand_margin", "head_extra", "head_shift")  # BodyConfig fields that size the expanded shape
 ARENA_GAP_MAX = 1.0  # m; hard arenas stop packing to their coverage well before this
 
@@ -168,15 +169,18 @@ def arena_gap_error(value: float) -> str | None:
 
 
 def with_collision_shape(cfg: TrainConfig, shape: str) -> TrainConfig:
-    """The config whose expanded shape CR counts: the policy's own ("policy") or BodyConfig's
-    defaults ("default"), so that policies trained with other expansions compare on one
-    yardstick. The expanded shape changes no observation, physics or command at evaluation."""
+    """The config whose shape CR counts: the policy's own ("policy"), BodyConfig's default
+    expanded shape ("default"), or the physical footprint with no expansion ("footprint"), so
+    that policies trained with other expansions compare on one yardstick. The scored shape
+    changes no observation, physics or command at evaluation."""
     if shape not in COLLISION_SHAPES:
         raise ValueError(f"collision shape {shape!r}; valid: {', '.join(COLLISION_SHAPES)}")
     if shape == "policy":
         return cfg
     from seanav_jax.config import BodyConfig
 
+    if shape == "footprint":  # an expanded shape of zero margin is the footprint
+        return replace(cfg, **{f"env.body.{f}": 0.0 for f in SHAPE_FIELDS})
     return replace(cfg, **{f"env.body.{f}": getattr(BodyConfig(), f) for f in SHAPE_FIELDS})
 
 
@@ -321,8 +325,9 @@ def build_parser() -> ArgumentParser:
                    help="U/L wall traps per arena, for every difficulty (default: easy 0, medium 2, hard 3; "
                         "boxes and pillars fill the coverage the traps leave)")
     p.add_argument("--collision-shape", choices=COLLISION_SHAPES, default="policy",
-                   help="the expanded shape whose contacts CR counts: the policy's own (default) or the package's "
-                        "default (BodyConfig), to compare policies trained with other expansions")
+                   help="the shape whose contacts CR counts: the policy's own (default), the package's default "
+                        "expanded shape (BodyConfig), or the physical footprint without expansion; to compare "
+                        "policies trained with other expansions")
     p.add_argument("--tier", choices=TIERS, default=None,
                    help="dynamics tier (default: the one the policy was trained on; base for the shipped policy)")
     p.add_argument("--loco-policy", default=None, metavar="PATH",
