@@ -37,7 +37,9 @@ class BodyConfig:
     # from the centre) fits the 0.5 m clearance that starts are drawn with. The shipped policy
     # freezes with obstacles at the 7 cm extra's reach. A 2M-step CPU fine-tune without it
     # froze far less and collided more; at 4M steps it froze again, at its own smaller reach
-    # (README, 'The head's extra 7 cm'). It stays until a GPU run decides.
+    # (README, 'The head's extra 7 cm'). A 2e7-step GPU run without it: hard SR 54 against 35,
+    # CR 15 on its own shape and 44 on this one (README, '... trained from scratch on the GPU').
+    # It stays until a run meets the paper's SR and CR.
     expand_margin: float = 0.03  # m
     head_extra: float = 0.07  # m
     head_shift: float = 0.0  # m

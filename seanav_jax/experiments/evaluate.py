@@ -5,9 +5,9 @@
 A trial succeeds when the robot comes within d_sigma = 0.5 m of the goal before 20 s and
 times out otherwise (SR + TR = 100); CR counts trials with any contact of the expanded
 collision shape (the policy's own unless --collision-shape names another) before the trial
-ended, whatever its outcome. Seed i uses the policy's
-seed i % S and its own set of trials; figures are mean +- std over seeds. The trials of
-all seeds run in one jitted, vmapped rollout of a fixed horizon with masks.
+ended, whatever its outcome. Seed i uses the policy's seed i % S and its own set of trials;
+figures are mean +- std over seeds. The trials of all seeds run in one jitted, vmapped
+rollout of a fixed horizon with masks.
 """
 from __future__ import annotations
 
@@ -177,10 +177,10 @@ def with_collision_shape(cfg: TrainConfig, shape: str) -> TrainConfig:
         raise ValueError(f"collision shape {shape!r}; valid: {', '.join(COLLISION_SHAPES)}")
     if shape == "policy":
         return cfg
-    from seanav_jax.config import BodyConfig
-
     if shape == "footprint":  # an expanded shape of zero margin is the footprint
         return replace(cfg, **{f"env.body.{f}": 0.0 for f in SHAPE_FIELDS})
+    from seanav_jax.config import BodyConfig
+
     return replace(cfg, **{f"env.body.{f}": getattr(BodyConfig(), f) for f in SHAPE_FIELDS})
 
 
