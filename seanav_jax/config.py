@@ -43,6 +43,10 @@ class BodyConfig:
     expand_margin: float = 0.03  # m
     head_extra: float = 0.07  # m
     head_shift: float = 0.0  # m
+    # The rear circle's own growth, as head_extra is the head's. The terminated 1e8-step GPU runs
+    # touch first with the rear circle on the footprint, outside the ray fan, while turning
+    # (results/tuning/gpu_*_contacts.json); a larger rear in training is the lever this offers.
+    tail_extra: float = 0.0  # m
 
 
 @dataclass(frozen=True)

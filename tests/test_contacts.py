@@ -90,7 +90,7 @@ def test_its_contacts_are_evaluates_collisions():
     assert report["SR"] == round(100.0 * float(np.mean(np.asarray(ref.success))), 2)
     assert sum(report["policy"]["circle"].values()) == round(8 * cr / 100)
     assert report["footprint"]["touched"] < cr  # the footprint is 0.12 m smaller all round
-    assert report["footprint"]["shape_m"] == {"expand_margin": 0.0, "head_extra": 0.0, "head_shift": 0.0}
+    assert report["footprint"]["shape_m"] == {"expand_margin": 0.0, "head_extra": 0.0, "head_shift": 0.0, "tail_extra": 0.0}
 
 
 @pytest.mark.parametrize("argv, says", [

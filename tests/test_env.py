@@ -63,6 +63,16 @@ def test_robot_cannot_pass_through_a_wall():
     assert float(trs.metrics["collision"][-1]) == 1.0
 
 
+def test_tail_extra_grows_the_rear_circle_only():
+    cfg = EnvConfig()
+    _, base_r = body_circles(cfg, expanded=True)
+    centers, radii = body_circles(replace(cfg, **{"body.tail_extra": 0.05}), expanded=True)
+    rear = int(np.argmin(centers[:, 0]))
+    np.testing.assert_allclose(radii - base_r, np.where(np.arange(len(radii)) == rear, 0.05, 0.0), atol=1e-7)
+    _, phys_r = body_circles(replace(cfg, **{"body.tail_extra": 0.05}), expanded=False)
+    np.testing.assert_allclose(phys_r, body_circles(cfg, expanded=False)[1])  # the footprint keeps its size
+
+
 def test_expanded_shape_collides_before_the_body_touches():
     centers, radii = body_circles(EnvConfig(), expanded=False)
     ex_c, ex_r = body_circles(EnvConfig(), expanded=True)

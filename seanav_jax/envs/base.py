@@ -91,7 +91,8 @@ def body_circles(cfg: EnvConfig, expanded: bool) -> tuple[np.ndarray, np.ndarray
     """Collision circles of the trunk in the body frame: centres (C, 2) m and radii (C,) m.
 
     ``expanded`` grows every circle by ``expand_margin`` and the head (front) circle by
-    ``head_extra`` more, moved ``head_shift`` forward (paper Fig. 3).
+    ``head_extra`` more, moved ``head_shift`` forward (paper Fig. 3), and the rear circle by
+    ``tail_extra`` more.
     """
     b = cfg.body
     xs = np.asarray(b.circle_x, np.float32)
@@ -101,6 +102,7 @@ def body_circles(cfg: EnvConfig, expanded: bool) -> tuple[np.ndarray, np.ndarray
         radii = radii + b.expand_margin
         head = int(np.argmax(xs))
         radii[head] += b.head_extra
+        radii[int(np.argmin(xs))] += b.tail_extra
         centers[head, 0] += b.head_shift
     return centers, radii
 

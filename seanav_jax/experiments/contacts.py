@@ -123,7 +123,7 @@ def contact_report(params, cfg, difficulties, shapes, trials: int, seeds: int, h
     """Per difficulty, per shape: ``first_contact_summary`` of evaluate's trials, plus SR (%)."""
     from seanav_jax.envs.base import body_circles
     from seanav_jax.envs.sensors import world_to_body
-    from seanav_jax.experiments.evaluate import difficulty_suites, with_collision_shape
+    from seanav_jax.experiments.evaluate import SHAPE_FIELDS, difficulty_suites, with_collision_shape
     from seanav_jax.experiments.failures import flat_seeds
 
     run = pose_runner(cfg, horizon_s)
@@ -151,8 +151,7 @@ def contact_report(params, cfg, difficulties, shapes, trials: int, seeds: int, h
                 np.asarray(clearance), np.asarray(bearing), active, body_v, cmd, ray, success,
                 names=np.asarray(circle_names(body.body.circle_x)), fov=cfg.env.sensor.fov, dt=dt,
                 look_back=int(round(LOOK_BACK_S / dt)))
-            out[d][shape]["shape_m"] = {"expand_margin": body.body.expand_margin, "head_extra": body.body.head_extra,
-                                        "head_shift": body.body.head_shift}
+            out[d][shape]["shape_m"] = {f: getattr(body.body, f) for f in SHAPE_FIELDS}
     return out
 
 

@@ -36,7 +36,7 @@ DIFFICULTY_NAMES = ("easy", "medium", "hard")
 ACTION_NOISE_STREAM = 0x5EA  # folded into the env's key for --action-noise draws, apart from the env's own splits
 ACTION_NOISE_MAX = 10.0  # policy stds; more only saturates the command
 COLLISION_SHAPES = ("policy", "default", "footprint")
-SHAPE_FIELDS = ("expand_margin", "head_extra", "head_shift")  # BodyConfig fields that size the expanded shape
+SHAPE_FIELDS = ("expand_margin", "head_extra", "head_shift", "tail_extra")  # BodyConfig fields that size the expanded shape
 ARENA_GAP_MAX = 1.0  # m; hard arenas stop packing to their coverage well before this
 
 
