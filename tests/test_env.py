@@ -73,6 +73,22 @@ def test_tail_extra_grows_the_rear_circle_only():
     np.testing.assert_allclose(phys_r, body_circles(cfg, expanded=False)[1])  # the footprint keeps its size
 
 
+def test_pressing_into_a_wall_is_a_contact_on_every_step():
+    """The push-out leaves the pressed footprint on the wall's face to within float rounding;
+    every step of pressing counts, for the footprint (expansion off) and its zero-margin shape."""
+    c = _env(**{"body.expansion": False, "body.expand_margin": 0.0, "body.head_extra": 0.0})
+    scene = _scene([(2.0, 0.0, 0.05, 2.0)])
+    s = c[1](jax.random.PRNGKey(0), scene, Trial(jnp.zeros(3), jnp.array([4.0, 0.0])))
+    _, states, trs = _run(c, s, [1.0, 0.0, 0.0], 250)
+    centers, radii = body_circles(c[0].cfg, expanded=False)
+    front = np.asarray(states.data.qpos[:, 0]) + centers[:, 0].max() + radii.max()
+    pressed = front > 1.95 - 1e-3  # at the face (the wall spans x 1.95-2.05)
+    assert pressed.sum() > 100
+    np.testing.assert_array_equal(np.asarray(trs.metrics["collision"])[pressed], 1.0)
+    np.testing.assert_array_equal(np.asarray(trs.metrics["collision_expanded"])[pressed], 1.0)
+    assert float(trs.metrics["collision"][0]) == 0.0  # 1.6 m from the wall at the start
+
+
 def test_expanded_shape_collides_before_the_body_touches():
     centers, radii = body_circles(EnvConfig(), expanded=False)
     ex_c, ex_r = body_circles(EnvConfig(), expanded=True)

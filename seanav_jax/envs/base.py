@@ -87,6 +87,13 @@ class Progress(NamedTuple):
     stuck: jax.Array
 
 
+# m: a circle this close to a surface touches it. ``_block`` leaves a footprint that pressed
+# into an obstacle on its surface to within float rounding (~1e-7 m), so "inside" alone
+# missed a contact on about half the pressing steps, and 22 of the 99 trials of one policy
+# that touched with the footprint (experiments.contacts, hard, 3 x 100).
+CONTACT_TOL = 1e-4
+
+
 def body_circles(cfg: EnvConfig, expanded: bool) -> tuple[np.ndarray, np.ndarray]:
     """Collision circles of the trunk in the body frame: centres (C, 2) m and radii (C,) m.
 
@@ -301,8 +308,8 @@ class BaseNavEnv:
         sdf = self._sdf(pose, obstacles, self._phys_circles[0])
         sdf_exp = sdf if self._same_centres else self._sdf(pose, obstacles, self._exp_circles[0])
         depth = jnp.max(self._phys_circles[1][:, None] - sdf)
-        collision_expanded = jnp.any(sdf_exp < self._exp_circles[1][:, None])
-        collision = collision_expanded if self.cfg.body.expansion else depth > 0.0
+        collision_expanded = jnp.any(sdf_exp < self._exp_circles[1][:, None] + CONTACT_TOL)
+        collision = collision_expanded if self.cfg.body.expansion else depth > -CONTACT_TOL
         return dist, dirs, depth, collision_expanded, collision
 
     def _clear_dir(self, dist: jax.Array, dirs: jax.Array, forward: jax.Array) -> jax.Array:

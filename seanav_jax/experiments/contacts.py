@@ -7,8 +7,9 @@ The trials are ``evaluate``'s (same arenas, policy seeds and noise for the same 
 trunk's pose is kept at every control step, and the contacts of each scored shape
 (``evaluate --collision-shape``: the policy's own expanded shape, the default one, or the
 physical footprint) are found afterwards, so one rollout serves every shape. A contact is a
-step before the goal is reached at which a circle of the shape overlaps an obstacle, as the
-evaluator's CR counts them, so ``touched`` for the ``policy`` shape is evaluate's CR.
+step before the goal is reached at which a circle of the shape touches an obstacle (comes
+within the env's ``CONTACT_TOL`` of it), as the evaluator's CR counts them, so ``touched`` is
+evaluate's CR for that shape.
 
 For each shape and difficulty, over the trials that touched (at their first contact step):
 
@@ -33,6 +34,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from seanav_jax.envs.base import CONTACT_TOL
 from seanav_jax.envs.scenes import ARENA_GAP
 from seanav_jax.experiments.cli import ArgumentParser, fail, load_policy_or_fail, parse_list
 from seanav_jax.io.policy import SHIPPED_POLICY
@@ -54,7 +56,7 @@ def circle_contacts(poses: jax.Array, obstacles, centers, radii) -> tuple[jax.Ar
     """Clearance and bearing of each circle along one trajectory.
 
     poses (T, 3): x, y (m), yaw (rad); centers (C, 2) m in the body frame; radii (C,) m.
-    Returns clearance (T, C) m (< 0: the circle overlaps an obstacle) to the nearest
+    Returns clearance (T, C) m (below ``CONTACT_TOL``: the circle touches) to the nearest
     obstacle, and the bearing (T, C) rad, off the heading, of that obstacle's nearest
     surface point seen from the trunk centre.
     """
@@ -81,7 +83,7 @@ def first_contact_summary(clearance, bearing, active, body_vel, commands, neares
     body_vel (N, T, 3) vx, vy (m/s), yaw rate (rad/s) in the body frame; commands (N, T, 3)
     executed at each step; nearest_ray (N, T) m as observed; success (N,).
     """
-    touch = (clearance < 0).any(-1) & active  # (N, T)
+    touch = (clearance < CONTACT_TOL).any(-1) & active  # (N, T), as the env scores a contact
     touched = touch.any(1)
     out = {"trials": int(touched.size), "touched": round(100.0 * float(touched.mean()), 2),
            "touched_and_succeeded": round(100.0 * float((touched & success).mean()), 2)}
