@@ -117,7 +117,12 @@ def pose_runner(cfg, horizon_s: float):
         return s.data.qpos, s.data.qvel, s.prev_action, jnp.exp(jnp.min(s.obs.rays[:, -1], axis=-1))
 
     one_seed = seed_rollout(cfg, horizon_s, record=record)
-    return jax.jit(jax.vmap(lambda *a: (lambda o, _, log: (o, log))(*one_seed(*a))))
+
+    def run(params, scenes, trials, key):
+        outcome, _, log = one_seed(params, scenes, trials, key)
+        return outcome, log
+
+    return jax.jit(jax.vmap(run))
 
 
 def contact_report(params, cfg, difficulties, shapes, trials: int, seeds: int, horizon_s: float, seed: int,
