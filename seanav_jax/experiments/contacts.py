@@ -90,13 +90,12 @@ def first_contact_summary(clearance, bearing, active, body_vel, commands, neares
     idx = np.flatnonzero(touched)
     t = np.argmax(touch, 1)[idx]
     circle = np.argmin(clearance[idx, t], -1)
-    b = np.degrees(np.abs(bearing[idx, t, circle]))
-    lo, hi = (np.degrees(f) for f in fov)
-    signed = np.degrees(bearing[idx, t, circle])
-    counts = np.histogram(b, bins=BEARING_EDGES_DEG)[0]
-    out["circle"] = {n: int(np.sum(names[circle] == n)) if len(idx) else 0 for n in dict.fromkeys(map(str, names))}
+    deg = np.degrees(bearing[idx, t, circle])
+    lo, hi = np.degrees(fov)
+    counts = np.histogram(np.abs(deg), bins=BEARING_EDGES_DEG)[0]
+    out["circle"] = {n: int(np.sum(names[circle] == n)) for n in dict.fromkeys(map(str, names))}
     out["bearing_deg"] = {f"{a}-{z}": int(c) for a, z, c in zip(BEARING_EDGES_DEG[:-1], BEARING_EDGES_DEG[1:], counts)}
-    out["outside_fan"] = int(np.sum((signed < lo) | (signed > hi)))
+    out["outside_fan"] = int(np.sum((deg < lo) | (deg > hi)))
     med = lambda x: round(float(np.median(x)), 3) if len(idx) else None  # noqa: E731
     v, c = body_vel[idx, t], commands[idx, np.maximum(t - 1, 0)]
     out["at_contact"] = {"vx": med(v[:, 0]), "abs_vy": med(np.abs(v[:, 1])), "abs_yaw_rate": med(np.abs(v[:, 2])),
