@@ -1,4 +1,6 @@
 """Reward terms against hand-derived values (paper Table 4, Eq. 1-2)."""
+from dataclasses import replace
+
 import jax.numpy as jnp
 import numpy as np
 import pytest
@@ -112,3 +114,24 @@ def test_clear_direction_ties_go_to_the_heading():
 def test_clear_tie_is_validated():
     with pytest.raises(ValueError, match="clear_tie"):
         RewardConfig(clear_tie="last")
+
+
+def test_clear_direction_ignores_rays_behind_the_robot():
+    """With a 360° fan (a departure from the paper's ±90°), r_clear's û_{i*} stays in front."""
+    from types import SimpleNamespace
+
+    from seanav_jax.config import EnvConfig
+    from seanav_jax.envs.base import BaseNavEnv
+    from seanav_jax.envs.geometry import ray_directions
+    from seanav_jax.envs.sensors import front_rays
+
+    fwd = jnp.array([1.0, 0.0])
+    assert bool(jnp.all(front_rays(_fan()[1], fwd)))  # the paper's fan: every ray competes
+    dirs = ray_directions(jnp.float32(0.0), 61, (-np.pi, np.pi))
+    assert int(jnp.sum(front_rays(dirs, fwd))) == 31  # -90..90 deg of a pi/30 fan over 360 deg
+    # the longest ray points straight back (index 0, -180 deg); the front's longest is ray 40 (+30 deg)
+    d = jnp.full(61, 1.0).at[0].set(5.0).at[40].set(3.0)
+    for tie in ("heading", "first"):
+        env = SimpleNamespace(cfg=replace(EnvConfig(), reward=replace(RewardConfig(), clear_tie=tie)))
+        got = BaseNavEnv._clear_dir(env, d, dirs, fwd)
+        np.testing.assert_allclose(got, dirs[40], atol=1e-6)

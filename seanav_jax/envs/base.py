@@ -313,7 +313,12 @@ class BaseNavEnv:
         return dist, dirs, depth, collision_expanded, collision
 
     def _clear_dir(self, dist: jax.Array, dirs: jax.Array, forward: jax.Array) -> jax.Array:
-        """r_clear's longest-ray direction (2,) from ray distances (R,) and directions (R, 2)."""
+        """r_clear's longest-ray direction (2,) from ray distances (R,) and directions (R, 2).
+
+        Only rays in the front half-plane compete: Eq. 1 pays forward motion along û_{i*}, and a
+        fan wider than the paper's ±90° (``sensor.fov``) must not point r_clear backwards."""
+        front = sensors.front_rays(dirs, forward)
+        dist = jnp.where(front, dist, -jnp.inf)
         if self.cfg.reward.clear_tie == "first":
             return dirs[jnp.argmax(dist)]
         return sensors.clear_direction(dist, dirs, forward, self.cfg.reward.clear_tie_tol)

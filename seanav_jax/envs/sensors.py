@@ -34,6 +34,13 @@ def body_to_world(vec_xy: jax.Array, yaw: jax.Array) -> jax.Array:
     return jnp.stack([c * vec_xy[..., 0] - s * vec_xy[..., 1], s * vec_xy[..., 0] + c * vec_xy[..., 1]], -1)
 
 
+def front_rays(directions: jax.Array, forward_xy: jax.Array) -> jax.Array:
+    """(R,) bool: rays of world directions (R, 2) within ±90° of the heading ``forward_xy`` (2,).
+
+    The tolerance keeps the paper's ±π/2 end rays, whose cosine is -4e-8 in float32."""
+    return directions @ forward_xy > -1e-6
+
+
 def clear_direction(distances: jax.Array, directions: jax.Array, forward_xy: jax.Array,
                     tie_tol: float = 0.05) -> jax.Array:
     """û_{i*}, the direction (2,) of the longest ray, for r_clear (Eq. 1).
