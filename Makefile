@@ -31,13 +31,15 @@ train: install
 # CLI tests' subprocesses already did: the programs are tiny, so compiling them costs more than
 # running them (24:56 -> 18:57 for the suite on a slow 2-core host). The in-process tests and the
 # subprocesses then also share cache entries. TEST_FAST_COMPILE=0 tests XLA's optimised programs.
+# --dist loadgroup: tests marked with one xdist_group share a worker, so that a module fixture
+# they read (tests/test_bench.py's one CLI run) is built once; the rest are spread as before.
 TEST_WORKERS ?= 2
 TEST_FAST_COMPILE ?= 1
 JAX_CACHE ?= $(CURDIR)/.jax_cache
 test: install
 	XLA_PYTHON_CLIENT_PREALLOCATE=false JAX_COMPILATION_CACHE_DIR=$(JAX_CACHE) \
 	JAX_DISABLE_MOST_OPTIMIZATIONS=$(TEST_FAST_COMPILE) \
-	JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS=0.5 $(PY) -m pytest -q -n $(TEST_WORKERS) $(ARGS)
+	JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS=0.5 $(PY) -m pytest -q -n $(TEST_WORKERS) --dist loadgroup $(ARGS)
 
 evaluate: install
 	$(PY) -m seanav_jax.experiments.evaluate $(ARGS)

@@ -17,14 +17,27 @@ def _positive_finite(x) -> bool:
     return isinstance(x, (int, float)) and math.isfinite(x) and x > 0
 
 
-def test_bench_cli_runs_every_section_at_tiny_sizes(tmp_path):
-    out = tmp_path / "b.json"
+# The tests that read the one tiny CLI run stay on one xdist worker (the Makefile's
+# --dist loadgroup), so that the run is made once.
+BENCH_RUN = pytest.mark.xdist_group("bench_cli_run")
+
+
+@pytest.fixture(scope="module")
+def tiny_bench(tmp_path_factory):
+    """(completed process, results JSON) of one CLI run of every CPU section at tiny sizes."""
+    tmp = tmp_path_factory.mktemp("bench")
+    out = tmp / "b.json"
     cmd = [sys.executable, "-m", "seanav_jax.experiments.bench", "--preset", "tiny", "--envs", "16",
            "--only", "env,rollout,train,plain,brax,eval,ttq,scaling,cost", "--devices-list", "1,2", "--unrolls", "1", "--train-updates", "1",
-           "--eval-trials", "2", "--eval-horizon", "0.2", "--ttq-every", "2", "--ttq-run-dir", str(tmp_path / "ttq"), "--json", str(out)]
+           "--eval-trials", "2", "--eval-horizon", "0.2", "--ttq-every", "2", "--ttq-run-dir", str(tmp / "ttq"), "--json", str(out)]
     proc = subprocess.run(cmd, capture_output=True, text=True, timeout=900, env=fast_compile_env())
     assert proc.returncode == 0, proc.stderr[-1500:]
-    res = json.loads(out.read_text())
+    return proc, json.loads(out.read_text())
+
+
+@BENCH_RUN
+def test_bench_cli_runs_every_section_at_tiny_sizes(tiny_bench):
+    proc, res = tiny_bench
     assert {"commit", "device", "command", "wall_s"} <= set(res["provenance"]) and res["device"]
     for section in ("env", "rollout", "train", "brax"):
         (row,) = res[section]
@@ -135,10 +148,13 @@ def test_share_of_raw_bound_by_hand():
 
 
 @pytest.fixture(scope="module")
-def tiny_cost():
-    return bench.update_cost(16, "tiny", matmul_n=64)
+def tiny_cost(tiny_bench):
+    """The CLI run's cost section: ``update_cost(16, "tiny")``."""
+    (cost,) = tiny_bench[1]["cost"]
+    return cost
 
 
+@BENCH_RUN
 def test_update_cost_counts_at_least_the_networks_matmuls(tiny_cost):
     """Per sample, the actor's sample costs at least 2 x its weights' entries (one dot each), and the
     SGD epochs at least 3 x (actor + critic) per epoch: the forward dot and the two backward ones."""
@@ -158,6 +174,7 @@ def test_update_cost_counts_at_least_the_networks_matmuls(tiny_cost):
     assert _positive_finite(c["matmul_flops_per_s"]) and c["learner_s_per_step_min"] > 0
 
 
+@BENCH_RUN
 def test_plain_and_brax_learner_costs_by_hand(tiny_cost):
     """Eq. 3 / Eq. 4 cost work (sgd > sgd_plain); Brax's critic pass costs 2 x sum(in x out) of the
     layer sizes the brax section gives it (flattened observation, our hidden sizes) within 10 %;
