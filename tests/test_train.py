@@ -35,6 +35,11 @@ def tree_equal(a, b) -> bool:
     return all(jax.tree.leaves(jax.tree.map(lambda x, y: bool(np.array_equal(np.asarray(x), np.asarray(y))), a, b)))
 
 
+# The tests that read these module fixtures stay on one xdist worker (the Makefile's
+# --dist loadgroup), so that the trainer compiles and the run trains once.
+SHARED_RUN = pytest.mark.xdist_group("test_train_full_run")
+
+
 @pytest.fixture(scope="module")
 def trainer():
     chex.clear_trace_counter()
@@ -72,6 +77,7 @@ def test_trivial_env_interface():
 # ----------------------------------------------------------------------------- learning
 
 
+@SHARED_RUN
 def test_learns_trivial_env(full_run):
     run_dir, _ = full_run
     rows = read_metrics(run_dir)
@@ -125,6 +131,7 @@ def test_unknown_lr_schedule_is_a_one_line_error():
 # ----------------------------------------------------------------------------- seeds
 
 
+@SHARED_RUN
 def test_vmap_over_seeds_equals_single_seed_runs(trainer, full_run):
     """Seeds of the chunked, vmapped host loop == train(key) run alone, one scan, no vmap."""
     _, state = full_run
@@ -143,6 +150,7 @@ def test_vmap_over_seeds_equals_single_seed_runs(trainer, full_run):
 # ----------------------------------------------------------------------------- resume
 
 
+@SHARED_RUN
 def test_resume_is_bitwise_uninterrupted(trainer, full_run, tmp_path):
     _, full = full_run
     run_dir = tmp_path / "split"
@@ -156,6 +164,7 @@ def test_resume_is_bitwise_uninterrupted(trainer, full_run, tmp_path):
     assert [int(r["update"]) for r in rows if r["seed"] == 0] == list(range(1, N_UPDATES + 1))
 
 
+@SHARED_RUN
 def test_corrupted_checkpoint_is_skipped(trainer, full_run, tmp_path):
     _, full = full_run
     run_dir = tmp_path / "corrupt"
@@ -171,6 +180,7 @@ def test_corrupted_checkpoint_is_skipped(trainer, full_run, tmp_path):
     assert len(read_metrics(run_dir)) == CFG.seeds * N_UPDATES  # rows of the redone chunk not duplicated
 
 
+@SHARED_RUN
 def test_train_chunk_compiles_once(trainer, full_run):
     """Runs of the tests above all went through one trace; a further call at another position too."""
     _, state = full_run
@@ -189,6 +199,7 @@ def test_run_length_rounds_up_to_whole_chunks():
 # ----------------------------------------------------------------------------- init from a policy file
 
 
+@SHARED_RUN
 def test_init_from_policy_file_takes_seed_i_mod_s(trainer, tmp_path):
     """A 2-seed policy file into a 3-seed run: run seed i holds the file's seed i mod 2 (0, 1, 0),
     leaf by leaf, log_std included; Adam state, env state and key are a fresh init's."""
