@@ -18,11 +18,30 @@ def _run(*args, timeout=600):
 
 def _one_line_error(proc, *needles):
     assert proc.returncode == 2, (proc.returncode, proc.stderr[-1500:])
-    lines = [l for l in proc.stderr.splitlines() if l.strip() and "warp" not in l]
-    assert len(lines) == 1, proc.stderr
-    assert "Traceback" not in proc.stderr
+    _check_one_line(proc.stderr, needles)
+
+
+def _check_one_line(stderr, needles):
+    lines = [l for l in stderr.splitlines() if l.strip() and "warp" not in l]
+    assert len(lines) == 1, stderr
+    assert "Traceback" not in stderr
     for n in needles:
         assert n in lines[0], lines[0]
+
+
+def _main_error(main, argv, capsys, *needles):
+    """The same check in this process: main(argv) exits with code 2 and one line on stderr.
+    One case of each command also runs as a real process (``_run``); the rest run here, as a
+    subprocess spends ~5 s importing JAX and MuJoCo for each."""
+    capsys.readouterr()
+    with pytest.raises(SystemExit) as e:
+        main(argv)
+    assert e.value.code == 2
+    _check_one_line(capsys.readouterr().err, needles)
+
+
+def test_evaluate_bad_input_as_a_process():
+    _one_line_error(_run("seanav_jax.experiments.evaluate", "--bogus"), "unrecognized arguments: --bogus")
 
 
 @pytest.mark.parametrize("args, needles", [
@@ -31,17 +50,21 @@ def _one_line_error(proc, *needles):
     (["--bogus"], ["unrecognized arguments: --bogus"]),
     (["--trials", "0"], ["--trials"]),
 ])
-def test_evaluate_bad_input(args, needles):
-    _one_line_error(_run("seanav_jax.experiments.evaluate", *args), *needles)
+def test_evaluate_bad_input(args, needles, capsys):
+    from seanav_jax.experiments import evaluate
+
+    _main_error(evaluate.main, args, capsys, *needles)
 
 
-def test_evaluate_bad_scene_file_and_policy_file(tmp_path):
+def test_evaluate_bad_scene_file_and_policy_file(tmp_path, capsys):
+    from seanav_jax.experiments import evaluate
+
     bad = tmp_path / "bad.json"
     bad.write_text(json.dumps({"arena": {"size": [10, 10]}, "obstacles": [{"shape": "sphere", "center": [0, 0]}]}))
-    _one_line_error(_run("seanav_jax.experiments.evaluate", "--scene", str(bad)), "obstacles[0]")
+    _main_error(evaluate.main, ["--scene", str(bad)], capsys, "obstacles[0]")
     junk = tmp_path / "junk.npz"
     junk.write_bytes(b"not a zip")
-    _one_line_error(_run("seanav_jax.experiments.evaluate", "--policy", str(junk)), "not a readable")
+    _main_error(evaluate.main, ["--policy", str(junk)], capsys, "not a readable")
 
 
 def test_train_smoke_then_refuses_to_overwrite(tmp_path):
@@ -76,16 +99,26 @@ def test_train_smoke_then_refuses_to_overwrite(tmp_path):
     (["--preset", "tiny", "--init-policy", "/nonexistent/p.npz"], ["does not exist"]),
     (["--resume", "/nonexistent/run", "--init-policy", SHIPPED], ["drop --init-policy"]),
 ])
-def test_train_bad_input(args, needles, tmp_path):
-    _one_line_error(_run("seanav_jax.experiments.train", "--run-dir", str(tmp_path / "r"), *args), *needles)
+def test_train_bad_input(args, needles, tmp_path, capsys):
+    from seanav_jax.experiments import train
+
+    _main_error(train.main, ["--run-dir", str(tmp_path / "r"), *args], capsys, *needles)
     assert not (tmp_path / "r").exists()
 
 
-def test_train_resume_with_an_unreadable_config(tmp_path):
+def test_train_bad_input_as_a_process(tmp_path):
+    _one_line_error(_run("seanav_jax.experiments.train", "--run-dir", str(tmp_path / "r"), "--set", "ppo.nope=1"),
+                    "nope", "valid:")
+    assert not (tmp_path / "r").exists()
+
+
+def test_train_resume_with_an_unreadable_config(tmp_path, capsys):
+    from seanav_jax.experiments import train
+
     (tmp_path / "config.json").write_text('{"ppo": {"nope": 1}}')
-    _one_line_error(_run("seanav_jax.experiments.train", "--resume", str(tmp_path)), "config.json", "nope")
+    _main_error(train.main, ["--resume", str(tmp_path)], capsys, "config.json", "nope")
     (tmp_path / "config.json").write_text("{trunc")
-    _one_line_error(_run("seanav_jax.experiments.train", "--resume", str(tmp_path)), "config.json", "JSONDecodeError")
+    _main_error(train.main, ["--resume", str(tmp_path)], capsys, "config.json", "JSONDecodeError")
 
 
 def test_ablate_rejects_unknown_names():
