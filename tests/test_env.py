@@ -44,11 +44,21 @@ def _env(**changes):
     return _compiled(replace(EnvConfig(randomization=QUIET), **changes))
 
 
+RUN_CHUNK = 10  # steps per call of the scanned rollout: one compile per config, whatever n
+
+
 def _run(compiled, state, action, n):
-    """n physics steps of a constant action -> (final state, stacked states, stacked transitions)."""
-    actions = jnp.broadcast_to(jnp.asarray(action, jnp.float32), (n, 3))
-    final, (states, trs) = compiled[2](state, actions)
-    return final, states, trs
+    """n physics steps of a constant action -> (final state, stacked states, stacked transitions).
+
+    The rollout runs in chunks of RUN_CHUNK steps (the last one padded and cut), so that every
+    test of one config shares one compiled program instead of compiling one per length n."""
+    actions = jnp.broadcast_to(jnp.asarray(action, jnp.float32), (RUN_CHUNK, 3))
+    chunks = []
+    for _ in range(-(-n // RUN_CHUNK)):
+        state, out = compiled[2](state, actions)
+        chunks.append(out)
+    states, trs = jax.tree.map(lambda *x: jnp.concatenate(x)[:n], *chunks)
+    return jax.tree.map(lambda x: x[-1], states), states, trs
 
 
 def test_robot_cannot_pass_through_a_wall():
