@@ -179,13 +179,19 @@ def flat_seeds(tree):
     return jax.tree.map(lambda x: np.asarray(x).reshape((-1,) + np.shape(x)[2:]), tree)
 
 
-@functools.lru_cache(maxsize=4)  # one compiled runner per (config, horizon, noise), as evaluate's callers keep theirs
 def failure_runner(cfg, horizon_s: float, action_noise: float = 0.0):
     """A jitted ``run(params_S, scenes_SN, trials_SN, keys_S)`` -> (TrialOutcome (S, N),
     positions (S, N, M, 2) and saturated commands (S, N, M, 3) every SAMPLE_EVERY steps, final
     positions (S, N, 2), final Observation (S, N, ...)): the rollout of
     ``evaluate.make_trial_runner`` (``action_noise`` as there), with the trunk's positions and
-    commands kept."""
+    commands kept. One function per (cfg, horizon, noise), however they are passed (8 and
+    8.0, the noise given or left out), so that a second call reuses its traced and compiled
+    program, as evaluate's callers keep theirs."""
+    return _failure_runner(cfg, float(horizon_s), float(action_noise))
+
+
+@functools.lru_cache(maxsize=4)
+def _failure_runner(cfg, horizon_s: float, action_noise: float):
     from seanav_jax.experiments.evaluate import seed_rollout
 
     one_seed = seed_rollout(cfg, horizon_s, record=lambda s: (s.data.qpos[:, :2], s.prev_action),
