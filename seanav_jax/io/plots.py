@@ -77,7 +77,10 @@ def plot_learning_curves(metrics_csv, out_png) -> Path:
     for ax in axes[len(panels):]:
         ax.axis("off")
     axes[0].legend(fontsize=7)
-    fig.tight_layout()
+    # Fixed margins (in inches, so that they hold at any row count) instead of tight_layout,
+    # which measured every label of the ~20 panels and took half the plot's time.
+    height = 3.0 * rows
+    fig.subplots_adjust(left=0.05, right=0.99, bottom=0.5 / height, top=1 - 0.35 / height, wspace=0.28, hspace=0.6)
     return _save(fig, out_png)
 
 
