@@ -120,7 +120,7 @@ def test_clear_direction_ignores_rays_behind_the_robot():
     """With a 360° fan (a departure from the paper's ±90°), r_clear's û_{i*} stays in front."""
     from types import SimpleNamespace
 
-    from seanav_jax.config import EnvConfig
+    from seanav_jax.config import EnvConfig, SensorConfig
     from seanav_jax.envs.base import BaseNavEnv
     from seanav_jax.envs.geometry import ray_directions
     from seanav_jax.envs.sensors import front_rays
@@ -132,6 +132,7 @@ def test_clear_direction_ignores_rays_behind_the_robot():
     # the longest ray points straight back (index 0, -180 deg); the front's longest is ray 40 (+30 deg)
     d = jnp.full(61, 1.0).at[0].set(5.0).at[40].set(3.0)
     for tie in ("heading", "first"):
-        env = SimpleNamespace(cfg=replace(EnvConfig(), reward=replace(RewardConfig(), clear_tie=tie)))
+        env = SimpleNamespace(cfg=replace(EnvConfig(), sensor=replace(SensorConfig(), n_rays=61, fov=(-np.pi, np.pi)),
+                                          reward=replace(RewardConfig(), clear_tie=tie)))
         got = BaseNavEnv._clear_dir(env, d, dirs, fwd)
         np.testing.assert_allclose(got, dirs[40], atol=1e-6)

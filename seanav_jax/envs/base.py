@@ -316,9 +316,11 @@ class BaseNavEnv:
         """r_clear's longest-ray direction (2,) from ray distances (R,) and directions (R, 2).
 
         Only rays in the front half-plane compete: Eq. 1 pays forward motion along û_{i*}, and a
-        fan wider than the paper's ±90° (``sensor.fov``) must not point r_clear backwards."""
-        front = sensors.front_rays(dirs, forward)
-        dist = jnp.where(front, dist, -jnp.inf)
+        fan wider than the paper's ±90° (``sensor.fov``) must not point r_clear backwards. The
+        paper's fan has no ray behind, so the mask is built only for a wider one."""
+        lo, hi = self.cfg.sensor.fov
+        if lo < -math.pi / 2 - 1e-6 or hi > math.pi / 2 + 1e-6:
+            dist = jnp.where(sensors.front_rays(dirs, forward), dist, -jnp.inf)
         if self.cfg.reward.clear_tie == "first":
             return dirs[jnp.argmax(dist)]
         return sensors.clear_direction(dist, dirs, forward, self.cfg.reward.clear_tie_tol)
