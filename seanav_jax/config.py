@@ -46,8 +46,8 @@ class BodyConfig:
     # The rear circle's own growth, as head_extra is the head's. The terminated 1e8-step GPU runs
     # touch first with the rear circle on the footprint, outside the ray fan, while turning
     # (results/tuning/gpu_*_contacts.json); a larger rear in training is the lever this offers.
-    # In a 2M-step CPU fine-tune, 0.10 halved the footprint's hard CR at the same SR (README,
-    # 'The rear circle grown'); it has not been trained from scratch.
+    # In 2M-step CPU fine-tunes at two training seeds, 0.10 halved the footprint's hard CR for
+    # about 2 points of hard SR (README, 'The rear circle grown'); not yet trained from scratch.
     tail_extra: float = 0.0  # m
 
 
