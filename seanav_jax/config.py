@@ -299,8 +299,10 @@ class PPOConfig:
     gae_lambda: float = 0.95
     clip_eps: float = 0.2
     # rsl_rl clips the value loss around V_old by clip_eps too. Our returns are tens in size
-    # (collision weight 300), so this clip may slow the critic: the first thing to try
-    # against the quality gap (with reward_scale).
+    # (collision weight 300), so this clip may slow the critic. Off, in 2M-step CPU fine-tunes
+    # with termination at two training seeds, the critic fit better and hard CR fell by about 30 %
+    # on both shapes for about 2 points of hard SR (README, 'The value clip off'); not yet
+    # trained from scratch.
     clip_value: bool = True
     value_coef: float = 1.0
     # OPEN: 0. With 0.005 the policy std grew from 0.6 to 1.5 over 60M steps on the H100 and
