@@ -300,8 +300,8 @@ class PPOConfig:
     clip_eps: float = 0.2
     # rsl_rl clips the value loss around V_old by clip_eps too. Our returns are tens in size
     # (collision weight 300), so this clip may slow the critic. Off, in 2M-step CPU fine-tunes
-    # with termination at two training seeds, the critic fit better and hard CR fell by about 30 %
-    # on both shapes for about 2 points of hard SR (README, 'The value clip off'); not yet
+    # with termination at three training seeds, the critic fit better and hard CR fell by about a
+    # third on both shapes for 3 points of hard SR (README, 'The value clip off'); not yet
     # trained from scratch.
     clip_value: bool = True
     value_coef: float = 1.0
