@@ -9,7 +9,9 @@ complete (or stopped by --minutes with --finish-early; the provenance then names
 updates done of those planned) policy.npz (+ provenance), learning_curves.png and eval.json.
 Long runs fit 10-minute pieces: --minutes stops at a chunk boundary, --resume continues bitwise.
 --init-policy starts the actor and critic from a policy file (fine-tuning: run seed i takes
-the file's seed i mod S); its path and sha256 go in wall.json and the provenance.
+the file's seed i mod S); its path and sha256 go in wall.json and the provenance. A file whose
+ray fan is a subset of the run's (31 rays over +-90 deg into 61 over 360 deg) is widened: the
+new rays start with zero weight (``ppo.ray_fan``).
 """
 from __future__ import annotations
 
@@ -235,17 +237,32 @@ def resumed_config(run_dir: Path) -> TrainConfig:
     return cfg
 
 
-def initial_params(path: str, trainer, seeds: int) -> tuple[dict, dict]:
-    """--init-policy: (the file's params for ``seeds`` seeds, leaves (seeds, ...), {"path", "sha256"});
-    one-line error (exit 2) for a bad file or one whose network is not the run's."""
+def initial_params(path: str, trainer, seeds: int, cfg: TrainConfig) -> tuple[dict, dict]:
+    """--init-policy: (the file's params for ``seeds`` seeds, leaves (seeds, ...), {"path", "sha256"}
+    plus "widened_rays" when the file's ray fan was widened to the run's); one-line error
+    (exit 2) for a bad file or one whose network is not the run's."""
     from seanav_jax.io.policy import params_mismatch
+    from seanav_jax.ppo.ray_fan import ray_index_map, widen_ray_fan
     from seanav_jax.ppo.train import seed_params
 
-    params, _, _ = load_policy_or_fail(path)
-    problem = params_mismatch(params, jax.eval_shape(trainer.init, jax.random.PRNGKey(0)).params)
-    if problem:
-        fail(f"--init-policy {path}: {problem}; the file's network (ppo.network, observation sizes) must be the run's")
+    params, file_cfg, _ = load_policy_or_fail(path)
+    like = jax.eval_shape(trainer.init, jax.random.PRNGKey(0)).params
+    problem = params_mismatch(params, like)
     record = {"path": str(path), "sha256": hashlib.sha256(Path(path).read_bytes()).hexdigest()}
+    old, new = file_cfg.env.sensor, cfg.env.sensor
+    if problem and old.n_rays < new.n_rays and old.ray_history == new.ray_history:
+        # A narrower fan whose rays all lie on the run's: widen it (new rays start at zero weight).
+        index = ray_index_map(old.n_rays, old.fov, new.n_rays, new.fov)
+        if index is not None:
+            params = widen_ray_fan(params, index, new.n_rays, new.ray_history, file_cfg.ppo.network.latent)
+            problem = params_mismatch(params, like)
+            record["widened_rays"] = {"from": [old.n_rays, list(old.fov)], "to": [new.n_rays, list(new.fov)],
+                                      "index": index.tolist()}
+            print(f"widening the file's {old.n_rays}-ray fan to the run's {new.n_rays} rays "
+                  f"(the new rays start with zero weight)")
+    if problem:
+        fail(f"--init-policy {path}: {problem}; the file's network (ppo.network, observation sizes) must be the run's"
+             " (or its ray fan a subset of the run's, at the same history)")
     n = jax.tree.leaves(params)[0].shape[0]
     print(f"starting from {path} ({n} seed{'s' if n > 1 else ''}; run seed i takes the file's seed i mod {n})")
     return seed_params(params, seeds), record
@@ -304,7 +321,7 @@ def main(argv=None) -> int:
     trainer = make_train(cfg, env)
     init_params, init_policy = None, None
     if args.init_policy is not None:  # checked before anything is written to the run directory
-        init_params, init_policy = initial_params(args.init_policy, trainer, cfg.seeds)
+        init_params, init_policy = initial_params(args.init_policy, trainer, cfg.seeds, cfg)
     state, code = train_session(cfg, env, run_dir, trainer, resume=bool(args.resume), overwrite=args.overwrite,
                                 quiet=args.quiet, seed=args.seed, minutes=args.minutes, prog="train",
                                 init_params=init_params, init_policy=init_policy)
