@@ -45,12 +45,9 @@ def widen_ray_fan(params: dict, index: np.ndarray, new_n: int, ray_history: int,
     latent: encoder latent size L; the MLP's input is (z_rho L, z_i L, newest rays R, proprio, goal).
     Only the first layer of each ray encoder and of each MLP changes shape."""
     old_n = len(index)
-    out = {}
-    for net_name, net in params.items():
-        if net_name not in ("actor", "critic"):
-            out[net_name] = net
-            continue
-        net = dict(net)
+    out = dict(params)
+    for net_name in ("actor", "critic"):
+        net = dict(params[net_name])
         enc = [dict(layer) for layer in net["ray_encoder"]]
         w = np.asarray(enc[0]["w"])
         if w.shape[1] != ray_history * old_n:
