@@ -89,9 +89,11 @@ def test_evaluate_cli_writes_the_json_shape(tmp_path):
     out = tmp_path / "r.json"
     proc = subprocess.run([sys.executable, "-m", "seanav_jax.experiments.evaluate", "--difficulty", "easy,hard",
                            "--trials", "3", "--seeds", "2", "--horizon", "1", "--policy", str(policy),
-                           "--json", str(out)], capture_output=True, text=True, timeout=600)
+                           "--randomization", "off", "--json", str(out)], capture_output=True, text=True,
+                          timeout=600)
     assert proc.returncode == 0, proc.stderr[-2000:]
     res = json.loads(out.read_text())
+    assert res["provenance"]["randomization"] == "off"
     assert set(res) == {"easy", "hard", "provenance"}
     for d in ("easy", "hard"):
         r = res[d]
@@ -154,3 +156,32 @@ def test_arena_gap_or_traps_out_of_range_is_a_one_line_error(capsys, tmp_path):
         err = capsys.readouterr().err.strip()
         assert len(err.splitlines()) == 1 and says in err, err
     assert not out.exists()
+
+
+def test_randomization_off_makes_the_rollout_independent_of_the_noise_key(capsys):
+    import pytest
+
+    from seanav_jax.experiments import evaluate
+    from seanav_jax.experiments.evaluate import make_trial_runner, with_randomization
+
+    cfg = PRESETS["tiny"]
+    assert with_randomization(cfg, "on") is cfg
+    sparse = replace(cfg, **{"env.randomization.ray_dropout": 0.2})
+    off = with_randomization(sparse, "off")
+    assert off.env.randomization == replace(QUIET, ray_dropout=0.2)  # --ray-dropout's share stays
+    assert replace(off, env=sparse.env) == sparse  # nothing else changed
+    # the line arena of test_scripted_policy_in_a_known_arena, goal 6 m ahead, two noise keys
+    scene, _, _ = load_scene({"arena": {"size": [12.0, 4.0]}, "obstacles": []}, cfg.env.scene)
+    scenes = jax.tree.map(lambda x: jnp.broadcast_to(x, (2, 1) + x.shape), scene)
+    trials = Trial(jnp.full((2, 1, 3), jnp.array([-3.0, 0.0, 0.0])), jnp.full((2, 1, 2), jnp.array([3.0, 0.0])))
+    keys = jnp.stack([jax.random.PRNGKey(0), jax.random.PRNGKey(5)])
+    paths = lambda c: np.asarray(make_trial_runner(c, horizon_s=8.0)(
+        _constant_policy(c, [1.0, 0.0, 0.0], seeds=2), scenes, trials, keys).path_length)[:, 0]
+    noisy, quiet = paths(cfg), paths(with_randomization(cfg, "off"))
+    assert noisy[0] != noisy[1]  # command noise and friction differ between the keys ...
+    assert quiet[0] == quiet[1]  # ... and without them the keys do not matter
+    with pytest.raises(SystemExit) as e:
+        evaluate.main(["--difficulty", "easy", "--randomization", "none"])
+    assert e.value.code == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "--randomization" in err and "'off'" in err, err

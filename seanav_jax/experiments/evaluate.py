@@ -38,6 +38,7 @@ ACTION_NOISE_MAX = 10.0  # policy stds; more only saturates the command
 COLLISION_SHAPES = ("policy", "default", "footprint")
 SHAPE_FIELDS = ("expand_margin", "head_extra", "head_shift", "tail_extra")  # BodyConfig fields that size the expanded shape
 ARENA_GAP_MAX = 1.0  # m; hard arenas stop packing to their coverage well before this
+RANDOMIZATION = ("on", "off")
 
 
 def action_noise_error(value: float) -> str | None:
@@ -184,6 +185,18 @@ def with_collision_shape(cfg: TrainConfig, shape: str) -> TrainConfig:
     return replace(cfg, **{f"env.body.{f}": getattr(BodyConfig(), f) for f in SHAPE_FIELDS})
 
 
+def with_randomization(cfg: TrainConfig, mode: str) -> TrainConfig:
+    """Table 5's draws at evaluation: "on" keeps them as in training (every committed result);
+    "off" turns off the observation and command noise and the per-episode friction and mass
+    (nominal values). ``ray_dropout`` is --ray-dropout's and stays as it is."""
+    if mode not in RANDOMIZATION:
+        raise ValueError(f"randomization {mode!r}; valid: {', '.join(RANDOMIZATION)}")
+    if mode == "on":
+        return cfg
+    return replace(cfg, **{"env.randomization.obs_noise": False, "env.randomization.cmd_noise": False,
+                           "env.randomization.dynamics": False})
+
+
 def traps_error(value: int | None) -> str | None:
     """None for a valid --traps (None: each difficulty's own, or an int in [0, TRAPS_MAX]), else the one-line error."""
     from seanav_jax.envs.scenes import TRAPS_MAX
@@ -328,6 +341,9 @@ def build_parser() -> ArgumentParser:
                    help="the shape whose contacts CR counts: the policy's own (default), the package's default "
                         "expanded shape (BodyConfig), or the physical footprint without expansion; to compare "
                         "policies trained with other expansions")
+    p.add_argument("--randomization", choices=RANDOMIZATION, default="on",
+                   help="Table 5's observation and command noise and friction/mass draws: on as in training "
+                        "(default, every committed result) or off")
     p.add_argument("--tier", choices=TIERS, default=None,
                    help="dynamics tier (default: the one the policy was trained on; base for the shipped policy)")
     p.add_argument("--loco-policy", default=None, metavar="PATH",
@@ -367,7 +383,7 @@ def main(argv=None) -> int:
         fail(str(e))
     trained_tier = cfg.env.tier
     trained_shape = {f: getattr(cfg.env.body, f) for f in SHAPE_FIELDS}
-    cfg = with_collision_shape(cfg, args.collision_shape)
+    cfg = with_randomization(with_collision_shape(cfg, args.collision_shape), args.randomization)
     if args.ray_dropout > 0.0:
         cfg = replace(cfg, **{"env.randomization.ray_dropout": args.ray_dropout})
     try:
@@ -398,7 +414,8 @@ def main(argv=None) -> int:
     results["provenance"] = provenance(time.time() - t0, policy=str(args.policy), seed=args.seed,
                                        tier=cfg.env.tier, trained_tier=trained_tier, ray_dropout=args.ray_dropout,
                                        action_noise=args.action_noise, arena_gap=args.arena_gap,
-                                       traps=args.traps, collision_shape=args.collision_shape,
+                                       traps=args.traps, randomization=args.randomization,
+                                       collision_shape=args.collision_shape,
                                        collision_shape_m={f: getattr(cfg.env.body, f) for f in SHAPE_FIELDS},
                                        trained_shape_m=trained_shape,
                                        **({"walker": walker} if walker else {}))
