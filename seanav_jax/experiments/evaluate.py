@@ -186,7 +186,7 @@ def with_collision_shape(cfg: TrainConfig, shape: str) -> TrainConfig:
 
 
 def with_randomization(cfg: TrainConfig, mode: str) -> TrainConfig:
-    """Table 5's draws at evaluation: "on" keeps them as in training (every committed result);
+    """Table 5's draws at evaluation: "on" keeps them as in training (the default);
     "off" turns off the observation and command noise and the per-episode friction and mass
     (nominal values). ``ray_dropout`` is --ray-dropout's and stays as it is."""
     if mode not in RANDOMIZATION:
@@ -343,7 +343,7 @@ def build_parser() -> ArgumentParser:
                         "policies trained with other expansions")
     p.add_argument("--randomization", choices=RANDOMIZATION, default="on",
                    help="Table 5's observation and command noise and friction/mass draws: on as in training "
-                        "(default, every committed result) or off")
+                        "(default) or off (nominal friction and mass)")
     p.add_argument("--tier", choices=TIERS, default=None,
                    help="dynamics tier (default: the one the policy was trained on; base for the shipped policy)")
     p.add_argument("--loco-policy", default=None, metavar="PATH",
