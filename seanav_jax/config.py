@@ -80,8 +80,9 @@ class SensorConfig:
     n_rays: int = 31
     fov: tuple[float, float] = (-math.pi / 2, math.pi / 2)  # rad, resolution pi/30
     # A 360 deg fan (n_rays=61, fov=(-pi, pi)) departs from the paper; in 2M-step CPU fine-tunes
-    # with termination at three training seeds it added 4-7 points of hard SR (README, 'The 360°
-    # fan, in a CPU fine-tune'); not yet trained from scratch.
+    # with termination it added hard SR at every training seed tried (1-9 points; means 3.9 and
+    # 6.8 over three seeds with and without the value clip; README, 'The 360° fan, in a CPU
+    # fine-tune'); not yet trained from scratch.
     ray_min: float = 0.1  # m
     ray_max: float = 5.0  # m
     ray_period: int = 5  # control steps between ray/goal refreshes (10 Hz at 50 Hz)
