@@ -1,7 +1,8 @@
 """Where and how trials first touch an obstacle: the evaluator's trials, seen at their first contact.
 
     python -m seanav_jax.experiments.contacts [--policy PATH] [--difficulty hard] [--trials 100]
-        [--seeds 1] [--horizon 20] [--seed 0] [--shapes footprint,policy] [--json OUT]
+        [--seeds 1] [--horizon 20] [--seed 0] [--shapes footprint,policy] [--randomization on|off]
+        [--json OUT]
 
 The trials are ``evaluate``'s (same arenas, policy seeds and noise for the same --seed). The
 trunk's pose is kept at every control step, and the contacts of each scored shape
@@ -185,7 +186,7 @@ def format_report(report: dict) -> str:
 
 
 def build_parser() -> ArgumentParser:
-    from seanav_jax.experiments.evaluate import COLLISION_SHAPES
+    from seanav_jax.experiments.evaluate import COLLISION_SHAPES, RANDOMIZATION
 
     p = ArgumentParser(prog=PROG, description=__doc__.split("\n\n")[0])
     p.add_argument("--policy", default=str(SHIPPED_POLICY), help="policy .npz (default: the shipped policy)")
@@ -198,13 +199,15 @@ def build_parser() -> ArgumentParser:
     p.add_argument("--seed", type=int, default=0, help="PRNG seed of the rollouts' noise (as evaluate's --seed)")
     p.add_argument("--arena-gap", type=float, default=ARENA_GAP, metavar="M",
                    help=f"m kept between the arenas' boxes and pillars (as evaluate's --arena-gap; default {ARENA_GAP:g})")
+    p.add_argument("--randomization", choices=RANDOMIZATION, default="on",
+                   help="as evaluate's: Table 5's noise and friction/mass draws on as in training (default) or off")
     p.add_argument("--json", default=None, metavar="OUT", help="write the report JSON here")
     return p
 
 
 def main(argv=None) -> int:
     from seanav_jax.envs.scenes import DIFFICULTIES
-    from seanav_jax.experiments.evaluate import COLLISION_SHAPES, arena_gap_error
+    from seanav_jax.experiments.evaluate import COLLISION_SHAPES, arena_gap_error, with_randomization
 
     args = build_parser().parse_args(argv)
     difficulties = parse_list(args.difficulty, tuple(DIFFICULTIES), "--difficulty")
@@ -222,6 +225,7 @@ def main(argv=None) -> int:
     params, cfg, _ = load_policy_or_fail(args.policy)
     if cfg.env.tier != "base":
         fail(f"{args.policy} is a {cfg.env.tier}-tier policy; contacts replays the base tier only", PROG)
+    cfg = with_randomization(cfg, args.randomization)
     t0 = time.time()
     try:
         report = contact_report(params, cfg, difficulties, shapes, args.trials, args.seeds, args.horizon, args.seed,
@@ -229,7 +233,8 @@ def main(argv=None) -> int:
     except ValueError as e:
         fail(str(e), PROG)
     report["provenance"] = {**provenance(time.time() - t0, policy=args.policy), "seed": args.seed,
-                            "arena_gap_m": args.arena_gap, "look_back_s": LOOK_BACK_S}
+                            "arena_gap_m": args.arena_gap, "look_back_s": LOOK_BACK_S,
+                            "randomization": args.randomization}
     print(format_report(report))
     if out is not None:
         out.parent.mkdir(parents=True, exist_ok=True)

@@ -1,7 +1,8 @@
 """Why trials fail: the evaluator's trials, with every failure sorted by how it ended.
 
     python -m seanav_jax.experiments.failures [--policy PATH] [--difficulty hard] [--trials 100]
-        [--seeds 1] [--horizon 20] [--seed 0] [--freeze-s 4] [--near 0.6] [--json OUT]
+        [--seeds 1] [--horizon 20] [--seed 0] [--freeze-s 4] [--near 0.6] [--randomization on|off]
+        [--json OUT]
 
 The trials are ``evaluate``'s (same arenas, same policy seeds, same rollout noise for the same
 --seed), so the SR printed here is evaluate's for those seeds. A failure is a trial that did
@@ -263,6 +264,8 @@ def format_report(report: dict) -> str:
 
 
 def build_parser() -> ArgumentParser:
+    from seanav_jax.experiments.evaluate import RANDOMIZATION
+
     p = ArgumentParser(prog=PROG, description=__doc__.split("\n\n")[0])
     p.add_argument("--policy", default=str(SHIPPED_POLICY), help="policy .npz (default: the shipped policy)")
     p.add_argument("--difficulty", default="hard", help="comma-separated: easy, medium, hard (default hard)")
@@ -278,13 +281,15 @@ def build_parser() -> ArgumentParser:
                    help=f"m kept between the arenas' boxes and pillars (as evaluate's --arena-gap; default {ARENA_GAP:g})")
     p.add_argument("--traps", type=int, default=None, metavar="N",
                    help="U/L wall traps per arena (as evaluate's --traps; default: the difficulty's own)")
+    p.add_argument("--randomization", choices=RANDOMIZATION, default="on",
+                   help="as evaluate's: Table 5's noise and friction/mass draws on as in training (default) or off")
     p.add_argument("--json", default=None, metavar="OUT", help="write the report JSON here")
     return p
 
 
 def main(argv=None) -> int:
     from seanav_jax.envs.scenes import DIFFICULTIES
-    from seanav_jax.experiments.evaluate import action_noise_error, arena_gap_error, traps_error
+    from seanav_jax.experiments.evaluate import action_noise_error, arena_gap_error, traps_error, with_randomization
 
     args = build_parser().parse_args(argv)
     difficulties = parse_list(args.difficulty, tuple(DIFFICULTIES), "--difficulty")
@@ -301,6 +306,7 @@ def main(argv=None) -> int:
     if args.freeze_s > args.horizon:
         fail(f"--freeze-s {args.freeze_s} is longer than --horizon {args.horizon}", PROG)
     params, cfg, _ = load_policy_or_fail(args.policy)
+    cfg = with_randomization(cfg, args.randomization)
     t0 = time.time()
     try:
         report = failure_report(params, cfg, difficulties, args.trials, args.seeds, args.horizon, args.seed,
@@ -309,7 +315,7 @@ def main(argv=None) -> int:
         fail(str(e), PROG)
     report["provenance"] = {**provenance(time.time() - t0, policy=args.policy), "seed": args.seed,
                             "freeze_s": args.freeze_s, "near_m": args.near, "action_noise": args.action_noise,
-                            "arena_gap_m": args.arena_gap, "traps": args.traps}
+                            "arena_gap_m": args.arena_gap, "traps": args.traps, "randomization": args.randomization}
     print(format_report(report))
     if args.json:
         Path(args.json).parent.mkdir(parents=True, exist_ok=True)
