@@ -1,7 +1,6 @@
 """experiments.contacts: circle clearances and bearings by hand, the summary by hand, and its
 contacts are the ones evaluate's CR counts."""
 import dataclasses
-import json
 
 import jax
 import numpy as np
@@ -109,23 +108,3 @@ def test_bad_input_is_one_line_and_exit_2(argv, says, capsys):
     err = capsys.readouterr().err
     assert e.value.code == 2 and says in err and err.count("\n") == 1
 
-
-@pytest.mark.parametrize("mode", ["on", "off"])
-def test_randomization_reaches_the_rollouts_and_the_provenance(mode, tmp_path, monkeypatch):
-    """--randomization is evaluate's: the config the report rolls out has Table 5's draws
-    switched as asked (ray dropout untouched), and the JSON says which."""
-    seen = {}
-
-    def report(params, cfg, *args, **kwargs):
-        seen["cfg"] = cfg
-        return {}
-
-    monkeypatch.setattr(contacts, "contact_report", report)
-    out = tmp_path / "r.json"
-    assert contacts.main(["--randomization", mode, "--json", str(out)]) == 0
-    _, trained, _ = load_policy(SHIPPED_POLICY)
-    assert seen["cfg"].env.randomization == evaluate.with_randomization(trained, mode).env.randomization
-    r = seen["cfg"].env.randomization
-    assert (r.obs_noise, r.cmd_noise, r.dynamics) == ((True, True, True) if mode == "on" else (False, False, False))
-    assert r.ray_dropout == trained.env.randomization.ray_dropout
-    assert json.loads(out.read_text())["provenance"]["randomization"] == mode

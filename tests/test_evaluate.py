@@ -4,6 +4,7 @@ import json
 import jax
 import jax.numpy as jnp
 import numpy as np
+import pytest
 
 from seanav_jax.config import PRESETS, EnvConfig, RandomizationConfig, replace
 from seanav_jax.envs.scene_file import load_scene
@@ -185,3 +186,30 @@ def test_randomization_off_makes_the_rollout_independent_of_the_noise_key(capsys
     assert e.value.code == 2
     err = capsys.readouterr().err.strip()
     assert len(err.splitlines()) == 1 and "--randomization" in err and "'off'" in err, err
+
+
+@pytest.mark.parametrize("mode", ["on", "off"])
+@pytest.mark.parametrize("tool, report", [("failures", "failure_report"), ("contacts", "contact_report")])
+def test_the_diagnostics_take_evaluates_randomization(tool, report, mode, tmp_path, monkeypatch):
+    """failures and contacts --randomization: the config their report rolls out has Table 5's
+    draws switched as evaluate's flag switches them (ray dropout untouched), and the JSON says which."""
+    import importlib
+
+    from seanav_jax.experiments.evaluate import with_randomization
+    from seanav_jax.io.policy import SHIPPED_POLICY, load_policy
+
+    module, seen = importlib.import_module(f"seanav_jax.experiments.{tool}"), {}
+
+    def keep_config(params, cfg, *args, **kwargs):
+        seen["cfg"] = cfg
+        return {}
+
+    monkeypatch.setattr(module, report, keep_config)
+    out = tmp_path / "r.json"
+    assert module.main(["--randomization", mode, "--json", str(out)]) == 0
+    _, trained, _ = load_policy(SHIPPED_POLICY)
+    r = seen["cfg"].env.randomization
+    assert r == with_randomization(trained, mode).env.randomization
+    assert (r.obs_noise, r.cmd_noise, r.dynamics) == ((True,) * 3 if mode == "on" else (False,) * 3)
+    assert r.ray_dropout == trained.env.randomization.ray_dropout
+    assert json.loads(out.read_text())["provenance"]["randomization"] == mode
