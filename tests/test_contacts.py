@@ -107,4 +107,3 @@ def test_bad_input_is_one_line_and_exit_2(argv, says, capsys):
         contacts.main(argv)
     err = capsys.readouterr().err
     assert e.value.code == 2 and says in err and err.count("\n") == 1
-

@@ -130,8 +130,6 @@ def test_action_noise_draws_that_many_policy_stds_around_the_mean():
 
 
 def test_action_noise_out_of_range_is_a_one_line_error(capsys):
-    import pytest
-
     from seanav_jax.experiments import evaluate
 
     for bad in ("-0.5", "nan", "11"):
@@ -143,8 +141,6 @@ def test_action_noise_out_of_range_is_a_one_line_error(capsys):
 
 
 def test_arena_gap_or_traps_out_of_range_is_a_one_line_error(capsys, tmp_path):
-    import pytest
-
     from seanav_jax.experiments import evaluate
 
     out = tmp_path / "r.json"
@@ -160,8 +156,6 @@ def test_arena_gap_or_traps_out_of_range_is_a_one_line_error(capsys, tmp_path):
 
 
 def test_randomization_off_makes_the_rollout_independent_of_the_noise_key(capsys):
-    import pytest
-
     from seanav_jax.experiments import evaluate
     from seanav_jax.experiments.evaluate import make_trial_runner, with_randomization
 
