@@ -408,6 +408,14 @@ PRESETS = {
     # a useful policy needs the GPU preset (success rises after ~15M steps).
     "cpu": TrainConfig(total_steps=2_600_000, seeds=1, chunk_updates=10,
                        ppo=PPOConfig(num_envs=128, unroll=48)),
+    # The shipped seanav_fan policy's training (README, 'Shipped policies'): the paper's learner
+    # and batch with the episode ended at a collision, no extra head length, a 360° fan of 61
+    # rays, training goals >= 5 m away, the collision term doubled, training obstacles placed
+    # 5 cm apart as the evaluation's are, and the density curriculum; 1e8 steps x 3 seeds.
+    "fan": replace(TrainConfig(), **{
+        "total_steps": 100_000_000, "env.terminate_on_collision": True, "env.body.head_extra": 0.0,
+        "env.sensor.n_rays": 61, "env.sensor.fov": (-math.pi, math.pi), "env.scene.min_goal_distance": 5.0,
+        "env.reward.collision": 600.0, "env.scene.obstacle_gap": 0.05, "env.scene.curriculum": True}),
     # Seconds, for tests and smoke runs.
     "tiny": TrainConfig(total_steps=2 * 16 * 8, seeds=1, chunk_updates=1,
                         ppo=PPOConfig(num_envs=16, unroll=8, num_minibatches=2, epochs=1,

@@ -16,7 +16,7 @@ from seanav_jax.envs.scene_file import load_scene
 from seanav_jax.envs.sensors import world_to_body
 from seanav_jax.envs.types import Observation, Trial
 from seanav_jax.experiments import export
-from seanav_jax.io.policy import SHIPPED_POLICY, example_observation, load_policy, save_policy
+from seanav_jax.io.policy import FAN_POLICY, SHIPPED_POLICY, example_observation, load_policy, save_policy
 from seanav_jax.ppo.networks import init_policy, policy_mean
 
 from env_rollout import STEPS, env_rollout
@@ -65,6 +65,17 @@ def test_numpy_module_equals_the_jax_policy_on_random_inputs(shipped):
     seed0 = jax.tree.map(lambda x: x[0], load_policy(SHIPPED_POLICY)[0])
     assert np.abs(np.asarray(policy_mean(seed0, jax.tree.map(jnp.asarray, obs))) - got).max() > 1e-3
     np.testing.assert_allclose(policy.saturate(np.array([5.0, -5.0, 0.5])), [2.0, -1.0, 0.5])
+
+
+def test_numpy_module_equals_the_fan_policy(tmp_path):
+    """The 61-ray, 360° fan policy exports as the 31-ray one does, and says which bearings it reads."""
+    params, cfg, _ = load_policy(FAN_POLICY)
+    export.export_policy(params, cfg, tmp_path, seed=0, with_onnx=False)
+    policy = import_module(tmp_path / "seanav_policy.py").Policy.load(tmp_path / "policy_weights.npz")
+    assert policy.n_rays == 61 and np.allclose(policy.fov, (-np.pi, np.pi))
+    obs = random_observations(cfg, 16)
+    want = np.asarray(policy_mean(jax.tree.map(lambda x: x[0], params), jax.tree.map(jnp.asarray, obs)))
+    np.testing.assert_allclose(policy.mean(obs.rays, obs.proprio, obs.goal), want, atol=TOL)
 
 
 def test_exported_module_imports_only_numpy(shipped):

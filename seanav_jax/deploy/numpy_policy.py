@@ -10,7 +10,8 @@ the weights it writes (``policy_weights.npz``).
         cx, cy, cyaw = ctrl.act(ray_distances_m, proprio, goal_xy_body)
 
 Inputs of ``act`` (robot frame: x forward, y left, z up):
-  ray_distances_m: (31,) raw ray distances in metres over bearings -pi/2 .. pi/2 (right to left);
+  ray_distances_m: (n_rays,) raw ray distances in metres, evenly spaced over the bearings
+    policy.fov, right to left (seanav_base: 31 over -pi/2 .. pi/2; seanav_fan: 61 over -pi .. pi);
   proprio: (12,) = gravity direction (3), previous command (3), linear velocity (3, m/s),
     angular velocity (3, rad/s);
   goal_xy_body: (2,) m, the goal relative to the robot.
@@ -63,6 +64,7 @@ class Policy:
             self.layers[part] = [(np.asarray(arrays[f"actor/{part}/{i}/w"], np.float32),
                                   np.asarray(arrays[f"actor/{part}/{i}/b"], np.float32)) for i in range(n)]
         self.n_rays = scalar("sensor/n_rays", int)
+        self.fov = tuple(float(v) for v in np.asarray(arrays["sensor/fov"]).reshape(2))  # rad, first and last ray
         self.ray_min, self.ray_max = scalar("sensor/ray_min"), scalar("sensor/ray_max")
         self.ray_period = scalar("sensor/ray_period", int)
         self.ray_history = scalar("sensor/ray_history", int)

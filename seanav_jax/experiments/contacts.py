@@ -189,7 +189,7 @@ def build_parser() -> ArgumentParser:
     from seanav_jax.experiments.evaluate import COLLISION_SHAPES, RANDOMIZATION
 
     p = ArgumentParser(prog=PROG, description=__doc__.split("\n\n")[0])
-    p.add_argument("--policy", default=str(SHIPPED_POLICY), help="policy .npz (default: the shipped policy)")
+    p.add_argument("--policy", default=str(SHIPPED_POLICY), help="policy .npz, or a shipped policy by name: seanav_base (the default) or seanav_fan")
     p.add_argument("--difficulty", default="hard", help="comma-separated: easy, medium, hard (default hard)")
     p.add_argument("--shapes", default="footprint,policy",
                    help=f"comma-separated shapes to score: {', '.join(COLLISION_SHAPES)} (default footprint,policy)")

@@ -112,7 +112,7 @@ def export_policy(params, cfg: TrainConfig, out_dir, seed: int = 0, with_onnx: b
 
 def build_parser() -> ArgumentParser:
     p = ArgumentParser(prog="python -m seanav_jax.experiments.export", description=__doc__.split("\n\n")[0])
-    p.add_argument("--policy", default=str(SHIPPED_POLICY), help="policy .npz (default: the shipped policy)")
+    p.add_argument("--policy", default=str(SHIPPED_POLICY), help="policy .npz, or a shipped policy by name: seanav_base (the default) or seanav_fan")
     p.add_argument("--out", required=True, metavar="DIR", help="directory to write the deployment files into")
     p.add_argument("--policy-seed", type=int, default=0, help="which of the policy's seeds to export (default 0)")
     p.add_argument("--no-onnx", action="store_true", help="skip policy.onnx even when onnx is installed")

@@ -20,6 +20,17 @@ from seanav_jax.envs.types import Observation
 from seanav_jax.io.checkpoint import atomic_write_bytes
 
 SHIPPED_POLICY = Path(__file__).resolve().parent.parent / "policies" / "seanav_base.npz"
+# The best policy trained so far, with a 360° ray fan (train --preset fan); not the default,
+# because the committed results that name no policy were written with seanav_base.
+FAN_POLICY = SHIPPED_POLICY.with_name("seanav_fan.npz")
+SHIPPED_POLICIES = {p.stem: p for p in (SHIPPED_POLICY, FAN_POLICY)}
+
+
+def policy_path(name_or_path) -> Path:
+    """The file of a shipped policy named by its stem (``seanav_base``, ``seanav_fan``), unless a
+    file of that name exists here; otherwise the path itself."""
+    key = str(name_or_path)
+    return SHIPPED_POLICIES[key] if key in SHIPPED_POLICIES and not Path(key).exists() else Path(key)
 
 
 class PolicyFileError(ValueError):
@@ -72,9 +83,9 @@ def load_policy(path, config_cls=TrainConfig, example=example_observation, actio
     ``experiments.train_locomotion.load_locomotion_policy``)."""
     from seanav_jax.ppo.networks import init_policy
 
-    path = Path(path)
+    path = policy_path(path)
     if not path.exists():
-        raise PolicyFileError(f"policy file {path} does not exist")
+        raise PolicyFileError(f"policy file {path} does not exist (shipped policies by name: {', '.join(SHIPPED_POLICIES)})")
     if path.is_dir():
         raise PolicyFileError(f"policy path {path} is a directory; expected an .npz policy file")
     try:
