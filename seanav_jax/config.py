@@ -408,7 +408,7 @@ PRESETS = {
     # a useful policy needs the GPU preset (success rises after ~15M steps).
     "cpu": TrainConfig(total_steps=2_600_000, seeds=1, chunk_updates=10,
                        ppo=PPOConfig(num_envs=128, unroll=48)),
-    # The shipped seanav_fan policy's training (README, 'Shipped policies'): the paper's learner
+    # The shipped seanav_fan policy's training (README, 'Second shipped policy'): the paper's learner
     # and batch with the episode ended at a collision, no extra head length, a 360° fan of 61
     # rays, training goals >= 5 m away, the collision term doubled, training obstacles placed
     # 5 cm apart as the evaluation's are, and the density curriculum; 1e8 steps x 3 seeds.
