@@ -154,6 +154,15 @@ def test_missing_default_policy_is_a_one_line_error(tmp_path, monkeypatch, capsy
     assert not (tmp_path / "out").exists()
 
 
+def test_policy_specs_take_shipped_names():
+    from seanav_jax.experiments.compare import policy_sources
+    from seanav_jax.io.policy import FAN_POLICY, SHIPPED_POLICY
+
+    fan, base, named, other = policy_sources(["F=seanav_fan", "B=shipped", "N=seanav_base", "R=runs/x/policy.npz"], ())
+    assert (fan.path, base.path, named.path) == (str(FAN_POLICY), str(SHIPPED_POLICY), str(SHIPPED_POLICY))
+    assert other.path == "runs/x/policy.npz"
+
+
 def test_corridor_cli_smoke(tmp_path, monkeypatch, capsys):
     # in-process: the rollout's compile is then shared with test_dynamic's smoke run (same env and shapes)
     monkeypatch.chdir(tmp_path)

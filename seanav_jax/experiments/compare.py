@@ -26,7 +26,7 @@ from seanav_jax.envs.types import Scene, Trial
 from seanav_jax.experiments.cli import fail, load_policy_or_fail
 from seanav_jax.experiments.evaluate import TrialOutcome
 from seanav_jax.experiments.trajectory import Trajectory, make_trajectory_runner
-from seanav_jax.io.policy import SHIPPED_POLICY
+from seanav_jax.io.policy import SHIPPED_POLICIES, SHIPPED_POLICY, policy_path
 
 SHIPPED = "shipped"
 RESERVED = ("provenance", "corridor")  # other keys of the results JSONs
@@ -61,13 +61,13 @@ def policy_sources(specs: list[str] | None, defaults: tuple[str, ...]) -> list[P
         name, eq, path = spec.partition("=")
         name, path = name.strip(), path.strip()
         if not eq or not name or not path:
-            fail(f"--policy {spec!r} must be NAME=PATH (PATH a policy .npz or '{SHIPPED}'), "
-                 "e.g. ABS=runs/baseline_abs/policy.npz")
+            fail(f"--policy {spec!r} must be NAME=PATH (PATH a policy .npz, '{SHIPPED}' or a shipped policy's name: "
+                 f"{', '.join(SHIPPED_POLICIES)}), e.g. ABS=runs/baseline_abs/policy.npz")
         if name in RESERVED or "/" in name:
             fail(f"--policy {name!r}: a NAME may not contain '/' or be one of {', '.join(RESERVED)}")
         if any(s.name == name for s in out):
             fail(f"--policy {name} is given twice; each NAME once")
-        path = str(SHIPPED_POLICY) if path == SHIPPED else path
+        path = str(SHIPPED_POLICY) if path == SHIPPED else str(policy_path(path))
         known = KNOWN.get(name)
         out.append(PolicySource(name, path, known.make if known is not None and known.path == path else None))
     return out
