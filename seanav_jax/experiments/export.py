@@ -26,7 +26,7 @@ from seanav_jax.config import ActionLossConfig, TrainConfig
 from seanav_jax.deploy import numpy_policy
 from seanav_jax.experiments.cli import ArgumentParser, fail, load_policy_or_fail
 from seanav_jax.io.checkpoint import atomic_write_bytes
-from seanav_jax.io.policy import SHIPPED_POLICY
+from seanav_jax.io.policy import POLICY_HELP, SHIPPED_POLICY
 from seanav_jax.io.provenance import provenance
 
 WEIGHTS, MODULE, ONNX, MANIFEST = "policy_weights.npz", "seanav_policy.py", "policy.onnx", "export.json"
@@ -112,7 +112,7 @@ def export_policy(params, cfg: TrainConfig, out_dir, seed: int = 0, with_onnx: b
 
 def build_parser() -> ArgumentParser:
     p = ArgumentParser(prog="python -m seanav_jax.experiments.export", description=__doc__.split("\n\n")[0])
-    p.add_argument("--policy", default=str(SHIPPED_POLICY), help="policy .npz, or a shipped policy by name: seanav_base (the default) or seanav_fan")
+    p.add_argument("--policy", default=str(SHIPPED_POLICY), help=POLICY_HELP)
     p.add_argument("--out", required=True, metavar="DIR", help="directory to write the deployment files into")
     p.add_argument("--policy-seed", type=int, default=0, help="which of the policy's seeds to export (default 0)")
     p.add_argument("--no-onnx", action="store_true", help="skip policy.onnx even when onnx is installed")

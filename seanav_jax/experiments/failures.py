@@ -44,7 +44,7 @@ import numpy as np
 from seanav_jax.envs.scenes import ARENA_GAP
 from seanav_jax.envs.types import Obstacles
 from seanav_jax.experiments.cli import ArgumentParser, fail, load_policy_or_fail, parse_list
-from seanav_jax.io.policy import SHIPPED_POLICY
+from seanav_jax.io.policy import POLICY_HELP, SHIPPED_POLICY
 from seanav_jax.io.provenance import provenance
 
 PROG = "python -m seanav_jax.experiments.failures"
@@ -267,7 +267,7 @@ def build_parser() -> ArgumentParser:
     from seanav_jax.experiments.evaluate import RANDOMIZATION
 
     p = ArgumentParser(prog=PROG, description=__doc__.split("\n\n")[0])
-    p.add_argument("--policy", default=str(SHIPPED_POLICY), help="policy .npz, or a shipped policy by name: seanav_base (the default) or seanav_fan")
+    p.add_argument("--policy", default=str(SHIPPED_POLICY), help=POLICY_HELP)
     p.add_argument("--difficulty", default="hard", help="comma-separated: easy, medium, hard (default hard)")
     p.add_argument("--trials", type=int, default=100, help="trials per seed (default 100)")
     p.add_argument("--seeds", type=int, default=1, help="evaluation seeds (default 1)")

@@ -47,7 +47,7 @@ from seanav_jax.experiments.cli import ArgumentParser, fail, load_policy_or_fail
 from seanav_jax.experiments.evaluate import (DIFFICULTY_NAMES, TrialOutcome, difficulty_suites, file_suites,
                                              initial_outcome, trial_step)
 from seanav_jax.io import foxglove as fx
-from seanav_jax.io.policy import SHIPPED_POLICY
+from seanav_jax.io.policy import POLICY_HELP, SHIPPED_POLICY
 from seanav_jax.io.provenance import provenance
 
 TOPICS = {
@@ -332,7 +332,7 @@ def build_parser() -> ArgumentParser:
     where.add_argument("--scene", metavar="FILE", help="a scene file, as evaluate --scene reads them (.json or a mesh)")
     p.add_argument("--trials", type=int, default=1, help="trials, recorded one after another (default 1)")
     p.add_argument("--out", required=True, metavar="FILE.mcap", help="the recording to write")
-    p.add_argument("--policy", default=str(SHIPPED_POLICY), help="policy .npz, or a shipped policy by name: seanav_base (the default) or seanav_fan")
+    p.add_argument("--policy", default=str(SHIPPED_POLICY), help=POLICY_HELP)
     p.add_argument("--policy-seed", type=int, default=0, help="which of the policy's seeds acts (default 0)")
     p.add_argument("--seed", type=int, default=0, help="PRNG seed of the rollouts' noise (as evaluate --seed)")
     p.add_argument("--horizon", type=float, default=20.0, help="seconds per trial at most (default 20)")

@@ -20,7 +20,7 @@ from seanav_jax.envs.scene_file import SceneFormatError
 from seanav_jax.envs.types import Trial
 from seanav_jax.experiments.cli import ArgumentParser, fail, load_policy_or_fail
 from seanav_jax.experiments.evaluate import DIFFICULTY_NAMES
-from seanav_jax.io.policy import SHIPPED_POLICY
+from seanav_jax.io.policy import POLICY_HELP, SHIPPED_POLICY
 
 SUITE_SEED = 1000  # evaluate.difficulty_suites draws evaluation seed s from 1000 + s
 
@@ -52,7 +52,7 @@ def build_parser() -> ArgumentParser:
     where.add_argument("--difficulty", help="easy, medium or hard: an evaluation arena")
     where.add_argument("--scene", metavar="FILE", help="a scene file: .json or a mesh (.obj .stl .ply .glb .gltf .off)")
     p.add_argument("--trial", type=int, default=0, help="which trial (default 0)")
-    p.add_argument("--policy", default=str(SHIPPED_POLICY), help="policy .npz, or a shipped policy by name: seanav_base (the default) or seanav_fan")
+    p.add_argument("--policy", default=str(SHIPPED_POLICY), help=POLICY_HELP)
     p.add_argument("--policy-seed", type=int, default=0, help="which of the policy file's seeds acts (default 0)")
     p.add_argument("--out", required=True, metavar="FILE.html", help="the page to write")
     p.add_argument("--horizon", type=float, default=20.0, help="seconds (default 20)")

@@ -24,6 +24,9 @@ SHIPPED_POLICY = Path(__file__).resolve().parent.parent / "policies" / "seanav_b
 # because the committed results that name no policy were written with seanav_base.
 FAN_POLICY = SHIPPED_POLICY.with_name("seanav_fan.npz")
 SHIPPED_POLICIES = {p.stem: p for p in (SHIPPED_POLICY, FAN_POLICY)}
+# The help of every --policy flag that takes one policy file.
+POLICY_HELP = (f"policy .npz, or a shipped policy by name: {SHIPPED_POLICY.stem} (the default) or "
+               f"{FAN_POLICY.stem}")
 
 
 def policy_path(name_or_path) -> Path:
