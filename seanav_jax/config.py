@@ -115,6 +115,12 @@ class RewardConfig:
     # before 2026-12-13 trained with "first", the shipped seanav_base included.
     clear_tie: str = "heading"
     clear_tie_tol: float = 0.05  # m
+    # Beyond the paper: r_guide's target direction follows the shortest path to the goal
+    # around the room's obstacles (envs/path_guide.py: a distance field on the room's free
+    # grid, drawn with the room) instead of the straight line, wherever the two part by more
+    # than the grid's error. The policy still observes only the goal vector; rooms without a
+    # field (evaluation arenas) use the straight line. Base tier only.
+    guide_path: bool = False
     d_stuck: float = 0.2  # m, Table 6
     # OPEN: "past 10 steps". At 50 Hz 10 steps are 0.2 s and the 0.2 m threshold would flag
     # any motion slower than 1 m/s, so the position history is sampled at the 10 Hz

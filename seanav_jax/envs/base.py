@@ -30,7 +30,7 @@ import numpy as np
 from mujoco import mjx
 
 from seanav_jax.config import ActionLossConfig, EnvConfig
-from seanav_jax.envs import curriculum, geometry, randomization, sensors, termination
+from seanav_jax.envs import curriculum, geometry, path_guide, randomization, sensors, termination
 from seanav_jax.envs.assets import base_trunk_mjcf
 from seanav_jax.envs.types import Observation, Obstacles, Scene, Transition, Trial
 from seanav_jax.rewards.table import RewardInputs, weighted_terms
@@ -50,7 +50,8 @@ class EnvState(NamedTuple):
     that spare is a newly drawn room not yet started (False after a reset, which leaves
     the current episode as the spare). level: int32, the density row the env's next rooms
     come from (``envs/curriculum.py``; 0 and unused without ``scene.curriculum``).
-    key: PRNG key.
+    key: PRNG key. path: (n, n) float16 m, this episode's distance-to-goal field (``Trial.path``)
+    with ``reward.guide_path``, all inf in a room drawn without one; None without it.
     """
 
     data: mjx.Data
@@ -70,6 +71,7 @@ class EnvState(NamedTuple):
     spare_fresh: jax.Array
     level: jax.Array
     key: jax.Array
+    path: jax.Array | None = None
 
 
 class Progress(NamedTuple):
@@ -170,10 +172,11 @@ class BaseNavEnv:
 
         sc = self.cfg.scene
         k_room, k_rest, k_level = jax.random.split(key, 3)
+        field = self.cfg.reward.guide_path
         if not sc.curriculum:
-            return self.reset_to(k_rest, *training_room(k_room, sc))
+            return self.reset_to(k_rest, *training_room(k_room, sc, path_field=field))
         level = curriculum.initial_level(k_level, sc.curriculum_start_rows, sc.grid[0])
-        return self.reset_to(k_rest, *training_room(k_room, sc, row=level))._replace(level=level)
+        return self.reset_to(k_rest, *training_room(k_room, sc, row=level, path_field=field))._replace(level=level)
 
     def reset_to(self, key: jax.Array, scene: Scene, trial: Trial) -> EnvState:
         """A new episode in ``scene`` starting at trial.start = (x, y, yaw), goal trial.goal."""
@@ -186,13 +189,17 @@ class BaseNavEnv:
         goal = jnp.asarray(trial.goal, jnp.float32)
         obs = self._first_obs(k_ray, scene, start, goal, self._proprio(k_prop, prev_action, jnp.zeros(2), jnp.float32(0.0)))
         s = cfg.reward.stuck_samples
+        path = None
+        if cfg.reward.guide_path:
+            n = cfg.scene.reach_cells
+            path = jnp.full((n, n), jnp.inf, jnp.float16) if trial.path is None else jnp.asarray(trial.path, jnp.float16)
         return EnvState(
             data=data, scene=scene, goal=goal, obs=obs, prev_action=prev_action,
             pos_hist=jnp.tile(start[:2], (s, 1)), yaw_rate_hist=jnp.zeros(s),
             step=jnp.int32(0), dwell=jnp.int32(0), dynamics=dynamics,
             collided=jnp.bool_(False), reached=jnp.bool_(False),
-            spare_scene=scene, spare_trial=Trial(start, goal), spare_fresh=jnp.bool_(False),
-            level=jnp.int32(0), key=k_next,
+            spare_scene=scene, spare_trial=Trial(start, goal, path), spare_fresh=jnp.bool_(False),
+            level=jnp.int32(0), key=k_next, path=path,
         )
 
     def refresh_spares(self, states: EnvState, key: jax.Array) -> EnvState:
@@ -211,12 +218,12 @@ class BaseNavEnv:
         k_pick, k_rooms = jax.random.split(key)
         priority = (~states.spare_fresh).astype(jnp.float32) + 0.5 * jax.random.uniform(k_pick, (n,))
         _, idx = lax.top_k(priority, m)
-        sc = self.cfg.scene
+        sc, field = self.cfg.scene, self.cfg.reward.guide_path
         if sc.curriculum:
-            scenes, trials = jax.vmap(lambda k, r: training_room(k, sc, row=r))(jax.random.split(k_rooms, m),
-                                                                               states.level[idx])
+            scenes, trials = jax.vmap(lambda k, r: training_room(k, sc, row=r, path_field=field))(
+                jax.random.split(k_rooms, m), states.level[idx])
         else:
-            scenes, trials = jax.vmap(lambda k: training_room(k, sc))(jax.random.split(k_rooms, m))
+            scenes, trials = jax.vmap(lambda k: training_room(k, sc, path_field=field))(jax.random.split(k_rooms, m))
         put = lambda old, new: old.at[idx].set(new)  # noqa: E731
         return states._replace(spare_scene=jax.tree.map(put, states.spare_scene, scenes),
                                spare_trial=jax.tree.map(put, states.spare_trial, trials),
@@ -412,6 +419,10 @@ class BaseNavEnv:
         pr = self._progress(state, pos, yaw_rate)
 
         forward = jnp.stack([jnp.cos(yaw), jnp.sin(yaw)])
+        guide_dir = None
+        if cfg.reward.guide_path:
+            guide_dir = path_guide.path_direction(state.path.astype(jnp.float32), state.scene.half_size[0],
+                                                  pos - state.scene.origin, pr.to_goal)
         inputs = RewardInputs(
             vx=v_body[0], vz=jnp.float32(0.0), forward_xy=forward,
             clear_dir_xy=self._clear_dir(dist, dirs, forward), goal_dir_xy=pr.to_goal, goal_dist=pr.goal_dist,
@@ -420,6 +431,7 @@ class BaseNavEnv:
             joint_pos=jnp.zeros(0), joint_pos_prev=jnp.zeros(0),
             command=command, velocity=jnp.concatenate([v_body, yaw_rate[None]]),
             time_left=(self.episode_steps - pr.step).astype(jnp.float32) * cfg.dt,
+            guide_dir_xy=guide_dir,
         )
         terms = weighted_terms(inputs, cfg.reward, cfg.d_sigma, cfg.dt)
         reward = sum(terms.values())
@@ -434,7 +446,7 @@ class BaseNavEnv:
             pos_hist=pr.pos_hist, yaw_rate_hist=pr.yaw_rate_hist, step=pr.step, dwell=pr.dwell,
             dynamics=state.dynamics, collided=collided, reached=reached,
             spare_scene=state.spare_scene, spare_trial=state.spare_trial, spare_fresh=state.spare_fresh,
-            level=state.level, key=k_next,
+            level=state.level, key=k_next, path=state.path,
         )
         metrics = self._task_metrics(pr, collision, collision_expanded, inputs.speed, collided, reached, blowup)
         transition = Transition(

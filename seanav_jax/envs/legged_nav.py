@@ -160,6 +160,8 @@ class LeggedNavEnv(BaseNavEnv):
         # The base tier's body-independent pieces (collision circles, timers, Eq. 3 bounds);
         # its planar MJX model is replaced by the Go2's below.
         super().__init__(cfg)
+        if cfg.reward.guide_path:
+            raise ValueError("reward.guide_path=true is a base-tier option; the legged tier guides along the straight line")
         if loco_params is None:
             raise ValueError("LeggedNavEnv needs the walker's params (load_walker, or random_walker in tests)")
         if abs(loco_cfg.env.dt - cfg.dt) > 1e-9:

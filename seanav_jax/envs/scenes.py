@@ -16,7 +16,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from seanav_jax.config import SceneConfig
-from seanav_jax.envs import flood, geometry
+from seanav_jax.envs import flood, geometry, path_guide
 from seanav_jax.envs.occupancy import obstacle_sdf_window, grid_info, sample_reachable_trials, sdf_grid
 from seanav_jax.envs.types import PARK_XY, Obstacles, Scene, Trial, empty_obstacles
 
@@ -107,7 +107,7 @@ def _stack(trees):
 # --------------------------------------------------------------------------- training rooms
 
 def training_room(key: jax.Array, scene_cfg: SceneConfig = SceneConfig(), *, row: jax.Array | None = None,
-                  n_candidates: int = 32,
+                  path_field: bool = False, n_candidates: int = 32,
                   box_side=(0.3, 1.0), pillar_radius=(0.1, 0.3), box_fraction: float = 0.6,
                   trap_segment=(1.0, 3.0), max_traps: int = 3, trap_thickness: float = 0.1) -> tuple[Scene, Trial]:
     """One training room and its trial, drawn in JAX (jittable, vmappable over ``key``).
@@ -128,6 +128,8 @@ def training_room(key: jax.Array, scene_cfg: SceneConfig = SceneConfig(), *, row
     ``min_goal_distance`` from the start. Otherwise, or where there is no such cell, they are
     the first of ``n_candidates`` uniform points with that clearance (and distance), else
     the one of largest clearance (the goal preferring points far enough from the start).
+    With ``path_field`` the trial also carries the shortest-path distance from every cell of
+    that grid to the goal (``Trial.path``, for ``reward.guide_path``).
     """
     k = scene_cfg.max_obstacles
     t = scene_cfg.wall_thickness
@@ -226,11 +228,13 @@ def training_room(key: jax.Array, scene_cfg: SceneConfig = SceneConfig(), *, row
     g_ok = (g_sdf >= clr) & far
     g_fallback = jnp.argmax(jnp.where(far, g_sdf, g_sdf - 1e3))
     goal = g_pts[jnp.where(jnp.any(g_ok), jnp.argmax(g_ok), g_fallback)]
+    grid = None
+    if scene_cfg.goal_reachable or path_field:
+        grid = flood.free_space_grid(obstacles, h, scene_cfg.reach_cells, scene_cfg.reach_radius)
     if scene_cfg.goal_reachable:
         # Start: a uniform clear cell of the largest free component (no start sealed in a
         # pocket); goal: a uniform clear cell of the same component far enough away. The
         # candidate points above stand in where there is no such cell.
-        grid = flood.free_space_grid(obstacles, h, scene_cfg.reach_cells, scene_cfg.reach_radius)
         centers = grid.centers.reshape(-1, 2)
         inside = jnp.all(jnp.abs(centers) <= span, axis=-1)  # the free ring outside the walls is no floor
         clear = (grid.sdf >= clr).reshape(-1) & inside
@@ -247,7 +251,12 @@ def training_room(key: jax.Array, scene_cfg: SceneConfig = SceneConfig(), *, row
         goal = jnp.where(jnp.any(g_cell), centers[i_g], goal)
     yaw0 = between((-math.pi, math.pi))
     assert pos[0] == n_u, (pos[0], n_u)
-    trial = Trial(start=jnp.concatenate([start_xy, yaw0[None]]).astype(f32), goal=goal.astype(f32))
+    path = None
+    if path_field:
+        n = scene_cfg.reach_cells
+        path = path_guide.distance_to_goal(grid.free, path_guide.goal_cell(goal, h, n), 2.0 * h / n,
+                                           max_iters=4 * n).astype(jnp.float16)
+    trial = Trial(start=jnp.concatenate([start_xy, yaw0[None]]).astype(f32), goal=goal.astype(f32), path=path)
     scene = Scene(obstacles=obstacles, half_size=half_size.astype(f32), origin=jnp.zeros(2, f32))
     return scene, trial
 

@@ -63,10 +63,16 @@ class Scene(NamedTuple):
 
 
 class Trial(NamedTuple):
-    """A start pose and a goal. start: (3,) = (x, y, yaw); goal: (2,)."""
+    """A start pose and a goal. start: (3,) = (x, y, yaw); goal: (2,).
+
+    path: (n, n) float16 m, the shortest-path distance from each cell of the room's
+    free-space grid to the goal (``path_guide.distance_to_goal``), drawn with the training
+    rooms of ``reward.guide_path``; None elsewhere (evaluation arenas, scene files).
+    """
 
     start: jax.Array
     goal: jax.Array
+    path: jax.Array | None = None
 
 
 class Observation(NamedTuple):

@@ -116,12 +116,13 @@ def refresh_spares_sharded(env, states, key, n_devices: int):
     per = math.ceil(m / n_devices)
     padded = jnp.minimum(jnp.arange(per * n_devices), m - 1)  # padded with the last room; dropped below
     room_keys = jax.random.split(k_rooms, m)[padded]
-    sc = env.cfg.scene
+    sc, field = env.cfg.scene, env.cfg.reward.guide_path
     if sc.curriculum:  # each room from its env's level, as base.py
         levels = lax.all_gather(states.level, AXIS, tiled=True)[idx][padded]
-        rooms = jax.vmap(lambda k, r: training_room(k, sc, row=r))(my_block(room_keys, 0), my_block(levels, 0))
+        rooms = jax.vmap(lambda k, r: training_room(k, sc, row=r, path_field=field))(my_block(room_keys, 0),
+                                                                                    my_block(levels, 0))
     else:
-        rooms = jax.vmap(lambda k: training_room(k, sc))(my_block(room_keys, 0))
+        rooms = jax.vmap(lambda k: training_room(k, sc, path_field=field))(my_block(room_keys, 0))
     scenes, trials = jax.tree.map(lambda x: x[:m], gather_envs(rooms, dim=0))
     start = lax.axis_index(AXIS) * n_local
     local = jnp.where((idx >= start) & (idx < start + n_local), idx - start, n_local)  # n_local: not mine, dropped

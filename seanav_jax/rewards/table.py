@@ -24,6 +24,7 @@ class RewardInputs(NamedTuple):
     ang_vel_xy: (..., 2) rad/s. joint_pos, joint_pos_prev: (..., J) rad (J may be 0).
     command, velocity: (..., 3) commanded and achieved (vx, vy, yaw rate).
     time_left: s until the episode's time limit (read only by the ABS-style terms; inf by default).
+    guide_dir_xy: (..., 2) world direction r_guide rewards (``reward.guide_path``); None: goal_dir_xy.
     """
 
     vx: jax.Array
@@ -42,6 +43,7 @@ class RewardInputs(NamedTuple):
     command: jax.Array
     velocity: jax.Array
     time_left: jax.Array | float = float("inf")
+    guide_dir_xy: jax.Array | None = None
 
 
 def _clear(x: RewardInputs, c: RewardConfig, d_sigma: float):
@@ -50,7 +52,8 @@ def _clear(x: RewardInputs, c: RewardConfig, d_sigma: float):
 
 
 def _guide(x: RewardInputs, c: RewardConfig, d_sigma: float):
-    return terms.directional_exploration(x.vx, x.forward_xy, x.goal_dir_xy, x.goal_dist,
+    target = x.goal_dir_xy if x.guide_dir_xy is None else x.guide_dir_xy
+    return terms.directional_exploration(x.vx, x.forward_xy, target, x.goal_dist,
                                          v_sigma=c.v_sigma, d_sigma=d_sigma, w=c.w)
 
 

@@ -1,0 +1,108 @@
+"""Shortest-path distance to the goal over a room's free cells, and the direction in which it falls.
+
+For the r_guide reward in the training rooms: instead of the straight line to the goal, which
+runs into any obstacle in between, the guide points along the shortest 8-connected path over
+the free cells of ``flood.free_space_grid`` (an n x n grid over [-h, h]^2, cell side 2h/n;
+x along axis 1, y along axis 0). Pure jittable functions, vmappable over rooms; h may be
+traced, n is static. Lengths in metres.
+"""
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from jax import lax
+
+_SQRT2 = float(np.sqrt(2.0))
+# The 8 neighbour offsets (drow, dcol) and their step lengths in cells.
+_STEPS = tuple((dr, dc, _SQRT2 if dr and dc else 1.0)
+               for dr in (-1, 0, 1) for dc in (-1, 0, 1) if dr or dc)
+
+
+def _cell_size(n: int, half_extent) -> jax.Array:
+    """Side in m of the cells of an n x n grid over [-half_extent, half_extent]^2."""
+    return 2.0 * jnp.asarray(half_extent, jnp.float32) / n
+
+
+def goal_cell(goal_xy: jax.Array, half_extent, n: int) -> jax.Array:
+    """(2,) int32 row, col of the cell of the n x n grid over [-half_extent, half_extent]^2 m
+    containing goal_xy (2,) m (x picks the column, y the row; clipped into the grid)."""
+    cell = _cell_size(n, half_extent)
+    xy = jnp.asarray(goal_xy, jnp.float32)
+    col_row = jnp.floor(xy / cell + n / 2.0).astype(jnp.int32)
+    return jnp.clip(col_row[::-1], 0, n - 1)
+
+
+def _shifted(d: jax.Array, dr: int, dc: int) -> jax.Array:
+    """out[r, c] = d[r + dr, c + dc] for d (n, m), inf beyond the borders."""
+    n, m = d.shape
+    p = jnp.pad(d, 1, constant_values=jnp.inf)
+    return p[1 + dr:1 + dr + n, 1 + dc:1 + dc + m]
+
+
+def distance_to_goal(free: jax.Array, goal_rc: jax.Array, cell, max_iters) -> jax.Array:
+    """Shortest 8-connected path length in m from each cell of ``free`` (n, n) bool to the goal
+    cell ``goal_rc`` (2,) int row, col -> (n, n) float32.
+
+    Steps join free cells: orthogonal ones are ``cell`` m long, diagonal ones sqrt(2) cell
+    (corner cells are not checked). The goal cell counts as free whatever ``free`` says. inf
+    for occupied cells, cells not connected to the goal, and cells not reached within
+    ``max_iters`` rounds of Jacobi (Bellman-Ford) relaxation; the loop stops earlier once a
+    round changes nothing, which takes about as many rounds as the longest path has steps.
+    """
+    free = jnp.asarray(free, bool)
+    is_goal = jnp.zeros(free.shape, bool).at[goal_rc[0], goal_rc[1]].set(True)
+    passable = free | is_goal
+    cell = jnp.asarray(cell, jnp.float32)
+    init = jnp.where(is_goal, 0.0, jnp.inf).astype(jnp.float32)
+
+    def cond(c):
+        _, changed, i = c
+        return changed & (i < max_iters)
+
+    def body(c):
+        d, _, i = c
+        best = d
+        for dr, dc, length in _STEPS:
+            best = jnp.minimum(best, _shifted(d, dr, dc) + length * cell)
+        new = jnp.where(passable, best, jnp.inf)
+        return new, jnp.any(new != d), i + 1
+
+    d, _, _ = lax.while_loop(cond, body, (init, jnp.array(True), jnp.array(0)))
+    return d
+
+
+def path_direction(dist: jax.Array, half_extent, pos: jax.Array, to_goal: jax.Array,
+                   reach: int = 2, straight_ratio: float = 1.09) -> jax.Array:
+    """World-frame direction (2,) (not unit) for the guide reward at ``pos`` (2,) m, given
+    ``dist`` (n, n) m from ``distance_to_goal`` and ``to_goal`` = goal - pos (2,) m.
+
+    Points from pos to the centre of the cell of least distance among the (2 reach + 1)^2
+    cells around pos's cell (cells beyond the grid count as inf). Falls back to ``to_goal``
+    when no such cell has a finite distance, when the path is nearly straight (its length
+    via that cell, dist + |centre - pos|, is within ``straight_ratio`` |to_goal| + one cell:
+    the 8-connected metric overestimates a straight line by up to 8.2 %, so there the exact
+    goal direction serves better), or when the direction is shorter than 1e-6 m.
+    The window can see past a wall thinner than ``reach`` cells.
+    """
+    n = dist.shape[0]
+    cell = _cell_size(n, half_extent)
+    pos = jnp.asarray(pos, jnp.float32)
+    to_goal = jnp.asarray(to_goal, jnp.float32)
+    rc = goal_cell(pos, half_extent, n)
+
+    span = np.arange(-reach, reach + 1)
+    offsets = jnp.asarray(np.stack(np.meshgrid(span, span, indexing="ij"), -1).reshape(-1, 2), jnp.int32)
+    idx = rc[None, :] + offsets  # (K, 2) row, col
+    inside = jnp.all((idx >= 0) & (idx < n), axis=-1)
+    safe = jnp.clip(idx, 0, n - 1)
+    window = jnp.where(inside, dist[safe[:, 0], safe[:, 1]], jnp.inf)
+
+    k = jnp.argmin(window)
+    d_best = window[k]
+    centre = (idx[k, ::-1].astype(jnp.float32) - (n - 1) / 2.0) * cell  # (x, y)
+    direction = centre - pos
+    step = jnp.linalg.norm(direction)
+    straight = d_best + step <= straight_ratio * jnp.linalg.norm(to_goal) + cell
+    use_goal = ~jnp.isfinite(d_best) | straight | (step < 1e-6)
+    return jnp.where(use_goal, to_goal, direction)
