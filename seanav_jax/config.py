@@ -121,6 +121,9 @@ class RewardConfig:
     # than the grid's error. The policy still observes only the goal vector; rooms without a
     # field (evaluation arenas) use the straight line. Base tier only.
     guide_path: bool = False
+    # m: with guide_path, path steps within this distance of an obstacle cost up to 3x as much
+    # (path_guide.clearance_weight), so the guided path keeps clear of corners; 0: shortest path.
+    guide_clearance: float = 0.0
     d_stuck: float = 0.2  # m, Table 6
     # OPEN: "past 10 steps". At 50 Hz 10 steps are 0.2 s and the 0.2 m threshold would flag
     # any motion slower than 1 m/s, so the position history is sampled at the 10 Hz
@@ -146,6 +149,8 @@ class RewardConfig:
     def __post_init__(self):
         if self.clear_tie not in CLEAR_TIES:
             raise ValueError(f"clear_tie={self.clear_tie!r}; valid: {', '.join(CLEAR_TIES)}")
+        if self.guide_clearance < 0.0:
+            raise ValueError(f"guide_clearance={self.guide_clearance!r} m; valid: >= 0 (0: the plain shortest path)")
 
 
 @dataclass(frozen=True)

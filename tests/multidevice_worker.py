@@ -73,7 +73,7 @@ class SpareStates(NamedTuple):
     level: jax.Array
 
 
-def fake_room(key, scene_cfg, row=None, path_field=False):
+def fake_room(key, scene_cfg, row=None, path_field=False, path_clearance=0.0):
     """A stand-in for scenes.training_room, cheap to compile: two arrays from the key, the
     first shifted by ``row`` where the curriculum fixes one."""
     shift = 0.0 if row is None else jnp.asarray(row, jnp.float32)
@@ -94,7 +94,7 @@ def refresh_check(out: Path, n_envs: int = 12, fraction: float = 0.25, draws: in
     for tag, on in (("", False), ("cur_", True)):
         env = types.SimpleNamespace(cfg=types.SimpleNamespace(spare_refresh_fraction=fraction,
                                                               scene=types.SimpleNamespace(curriculum=on),
-                                                              reward=types.SimpleNamespace(guide_path=False)))
+                                                              reward=types.SimpleNamespace(guide_path=False, guide_clearance=0.0)))
 
         def sharded(states, key, env=env):
             return jax.shard_map(lambda s, k: sharding.refresh_spares_sharded(env, s, k, 2), mesh=mesh,

@@ -133,3 +133,17 @@ def test_legged_tier_refuses_guide_path():
 
     with pytest.raises(ValueError, match="guide_path"):
         LeggedNavEnv(replace(EnvConfig(), **{"reward.guide_path": True}), loco_params={})
+
+
+def test_clearance_costs_more_and_reaches_the_same_cells():
+    key = jax.random.PRNGKey(3)
+    cfg = SceneConfig()
+    _, plain = jax.jit(lambda k: scenes.training_room(k, cfg, path_field=True))(key)
+    _, kept = jax.jit(lambda k: scenes.training_room(k, cfg, path_field=True, path_clearance=0.6))(key)
+    a, b = np.asarray(plain.path, np.float32), np.asarray(kept.path, np.float32)
+    np.testing.assert_array_equal(np.isinf(a), np.isinf(b))
+    fin = np.isfinite(a)
+    assert np.all(b[fin] >= a[fin] * (1 - 1e-3))  # float16 rounding
+    assert np.mean(b[fin] > a[fin] * 1.05) > 0.05  # the weight takes effect (0.19 in this room)
+    with pytest.raises(ValueError, match="guide_clearance"):
+        replace(EnvConfig(), **{"reward.guide_clearance": -0.1})

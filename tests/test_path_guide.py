@@ -216,3 +216,41 @@ def test_jit_vmap_matches_single_calls_and_does_not_retrace():
             fin = np.isfinite(ref)
             np.testing.assert_array_equal(np.isfinite(np.asarray(d[i])), fin)
             np.testing.assert_allclose(np.asarray(d[i])[fin], ref[fin], rtol=1e-5, atol=1e-5)
+
+
+def test_clearance_weight_hand_values():
+    sdf = jnp.array([[0.0, 0.3, 0.6, 1.0]])
+    np.testing.assert_allclose(np.asarray(path_guide.clearance_weight(sdf, 0.6)), [[3.0, 2.0, 1.0, 1.0]], atol=1e-6)
+    np.testing.assert_array_equal(np.asarray(path_guide.clearance_weight(sdf, 0.0)), np.ones((1, 4)))
+
+
+def test_weighted_distance_against_dijkstra_and_unit_weights():
+    rng = np.random.default_rng(7)
+    n, cell = 16, 0.25
+    free = rng.random((n, n)) > 0.25
+    goal = (3, 11)
+    free[goal] = True
+    weight = 1.0 + 2.0 * rng.random((n, n))
+    got = np.asarray(path_guide.distance_to_goal(jnp.asarray(free), jnp.array(goal), cell, 4 * n,
+                                                 weight=jnp.asarray(weight, jnp.float32)))
+    # plain-Python Dijkstra, a step costing length * cell * mean weight of its two cells
+    dist = np.full((n, n), np.inf)
+    dist[goal] = 0.0
+    heap = [(0.0, goal)]
+    while heap:
+        d, (r, c) = heapq.heappop(heap)
+        if d > dist[r, c]:
+            continue
+        for dr in (-1, 0, 1):
+            for dc in (-1, 0, 1):
+                rr, cc = r + dr, c + dc
+                if (dr or dc) and 0 <= rr < n and 0 <= cc < n and free[rr, cc]:
+                    nd = d + math.hypot(dr, dc) * cell * 0.5 * (weight[r, c] + weight[rr, cc])
+                    if nd < dist[rr, cc]:
+                        dist[rr, cc] = nd
+                        heapq.heappush(heap, (nd, (rr, cc)))
+    np.testing.assert_array_equal(np.isinf(got), np.isinf(dist))
+    np.testing.assert_allclose(got[np.isfinite(got)], dist[np.isfinite(dist)], rtol=1e-5)
+    unit = path_guide.distance_to_goal(jnp.asarray(free), jnp.array(goal), cell, 4 * n, weight=jnp.ones((n, n)))
+    plain = path_guide.distance_to_goal(jnp.asarray(free), jnp.array(goal), cell, 4 * n)
+    np.testing.assert_allclose(np.asarray(unit), np.asarray(plain), rtol=1e-6)

@@ -172,11 +172,11 @@ class BaseNavEnv:
 
         sc = self.cfg.scene
         k_room, k_rest, k_level = jax.random.split(key, 3)
-        field = self.cfg.reward.guide_path
+        field = dict(path_field=self.cfg.reward.guide_path, path_clearance=self.cfg.reward.guide_clearance)
         if not sc.curriculum:
-            return self.reset_to(k_rest, *training_room(k_room, sc, path_field=field))
+            return self.reset_to(k_rest, *training_room(k_room, sc, **field))
         level = curriculum.initial_level(k_level, sc.curriculum_start_rows, sc.grid[0])
-        return self.reset_to(k_rest, *training_room(k_room, sc, row=level, path_field=field))._replace(level=level)
+        return self.reset_to(k_rest, *training_room(k_room, sc, row=level, **field))._replace(level=level)
 
     def reset_to(self, key: jax.Array, scene: Scene, trial: Trial) -> EnvState:
         """A new episode in ``scene`` starting at trial.start = (x, y, yaw), goal trial.goal."""
@@ -218,12 +218,13 @@ class BaseNavEnv:
         k_pick, k_rooms = jax.random.split(key)
         priority = (~states.spare_fresh).astype(jnp.float32) + 0.5 * jax.random.uniform(k_pick, (n,))
         _, idx = lax.top_k(priority, m)
-        sc, field = self.cfg.scene, self.cfg.reward.guide_path
+        sc = self.cfg.scene
+        field = dict(path_field=self.cfg.reward.guide_path, path_clearance=self.cfg.reward.guide_clearance)
         if sc.curriculum:
-            scenes, trials = jax.vmap(lambda k, r: training_room(k, sc, row=r, path_field=field))(
+            scenes, trials = jax.vmap(lambda k, r: training_room(k, sc, row=r, **field))(
                 jax.random.split(k_rooms, m), states.level[idx])
         else:
-            scenes, trials = jax.vmap(lambda k: training_room(k, sc, path_field=field))(jax.random.split(k_rooms, m))
+            scenes, trials = jax.vmap(lambda k: training_room(k, sc, **field))(jax.random.split(k_rooms, m))
         put = lambda old, new: old.at[idx].set(new)  # noqa: E731
         return states._replace(spare_scene=jax.tree.map(put, states.spare_scene, scenes),
                                spare_trial=jax.tree.map(put, states.spare_trial, trials),

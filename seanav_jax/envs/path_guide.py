@@ -40,12 +40,23 @@ def _shifted(d: jax.Array, dr: int, dc: int) -> jax.Array:
     return p[1 + dr:1 + dr + n, 1 + dc:1 + dc + m]
 
 
-def distance_to_goal(free: jax.Array, goal_rc: jax.Array, cell, max_iters) -> jax.Array:
+def clearance_weight(sdf: jax.Array, clearance) -> jax.Array:
+    """Per-cell step-cost factor (n, n) from the scene distance ``sdf`` (n, n) m at the cells:
+    1 at ``clearance`` m or more from every obstacle, rising linearly to 3 at the obstacle's
+    surface, so that shortest paths keep their distance from corners the robot's expanded
+    shape would clip. ``clearance`` <= 0: 1 everywhere (plain path length)."""
+    c = jnp.asarray(clearance, jnp.float32)
+    short = jnp.clip((c - sdf) / jnp.maximum(c, 1e-6), 0.0, 1.0)
+    return jnp.where(c > 0.0, 1.0 + 2.0 * short, jnp.ones_like(sdf))
+
+
+def distance_to_goal(free: jax.Array, goal_rc: jax.Array, cell, max_iters, weight: jax.Array | None = None) -> jax.Array:
     """Shortest 8-connected path length in m from each cell of ``free`` (n, n) bool to the goal
     cell ``goal_rc`` (2,) int row, col -> (n, n) float32.
 
     Steps join free cells: orthogonal ones are ``cell`` m long, diagonal ones sqrt(2) cell
-    (corner cells are not checked). The goal cell counts as free whatever ``free`` says. inf
+    (corner cells are not checked), times the mean of the two cells' ``weight`` (n, n) where
+    given (``clearance_weight``: the result is then a cost in weighted metres). The goal cell counts as free whatever ``free`` says. inf
     for occupied cells, cells not connected to the goal, and cells not reached within
     ``max_iters`` rounds of Jacobi (Bellman-Ford) relaxation; the loop stops earlier once a
     round changes nothing, which takes about as many rounds as the longest path has steps.
@@ -55,6 +66,12 @@ def distance_to_goal(free: jax.Array, goal_rc: jax.Array, cell, max_iters) -> ja
     passable = free | is_goal
     cell = jnp.asarray(cell, jnp.float32)
     init = jnp.where(is_goal, 0.0, jnp.inf).astype(jnp.float32)
+    # step cost factor towards each neighbour: the mean weight of the two cells (static unrolled)
+    if weight is None:
+        factors = [jnp.float32(1.0)] * len(_STEPS)
+    else:
+        w = jnp.asarray(weight, jnp.float32)
+        factors = [0.5 * (w + _shifted(w, dr, dc)) for dr, dc, _ in _STEPS]
 
     def cond(c):
         _, changed, i = c
@@ -63,8 +80,8 @@ def distance_to_goal(free: jax.Array, goal_rc: jax.Array, cell, max_iters) -> ja
     def body(c):
         d, _, i = c
         best = d
-        for dr, dc, length in _STEPS:
-            best = jnp.minimum(best, _shifted(d, dr, dc) + length * cell)
+        for (dr, dc, length), f in zip(_STEPS, factors):
+            best = jnp.minimum(best, _shifted(d, dr, dc) + length * cell * f)
         new = jnp.where(passable, best, jnp.inf)
         return new, jnp.any(new != d), i + 1
 

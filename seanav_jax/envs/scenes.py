@@ -107,7 +107,7 @@ def _stack(trees):
 # --------------------------------------------------------------------------- training rooms
 
 def training_room(key: jax.Array, scene_cfg: SceneConfig = SceneConfig(), *, row: jax.Array | None = None,
-                  path_field: bool = False, n_candidates: int = 32,
+                  path_field: bool = False, path_clearance: float = 0.0, n_candidates: int = 32,
                   box_side=(0.3, 1.0), pillar_radius=(0.1, 0.3), box_fraction: float = 0.6,
                   trap_segment=(1.0, 3.0), max_traps: int = 3, trap_thickness: float = 0.1) -> tuple[Scene, Trial]:
     """One training room and its trial, drawn in JAX (jittable, vmappable over ``key``).
@@ -129,7 +129,8 @@ def training_room(key: jax.Array, scene_cfg: SceneConfig = SceneConfig(), *, row
     the first of ``n_candidates`` uniform points with that clearance (and distance), else
     the one of largest clearance (the goal preferring points far enough from the start).
     With ``path_field`` the trial also carries the shortest-path distance from every cell of
-    that grid to the goal (``Trial.path``, for ``reward.guide_path``).
+    that grid to the goal (``Trial.path``, for ``reward.guide_path``), steps within
+    ``path_clearance`` m of an obstacle costing more (``path_guide.clearance_weight``).
     """
     k = scene_cfg.max_obstacles
     t = scene_cfg.wall_thickness
@@ -254,8 +255,9 @@ def training_room(key: jax.Array, scene_cfg: SceneConfig = SceneConfig(), *, row
     path = None
     if path_field:
         n = scene_cfg.reach_cells
+        weight = path_guide.clearance_weight(grid.sdf, path_clearance) if path_clearance > 0.0 else None
         path = path_guide.distance_to_goal(grid.free, path_guide.goal_cell(goal, h, n), 2.0 * h / n,
-                                           max_iters=4 * n).astype(jnp.float16)
+                                           max_iters=4 * n, weight=weight).astype(jnp.float16)
     trial = Trial(start=jnp.concatenate([start_xy, yaw0[None]]).astype(f32), goal=goal.astype(f32), path=path)
     scene = Scene(obstacles=obstacles, half_size=half_size.astype(f32), origin=jnp.zeros(2, f32))
     return scene, trial

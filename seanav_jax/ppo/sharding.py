@@ -116,13 +116,14 @@ def refresh_spares_sharded(env, states, key, n_devices: int):
     per = math.ceil(m / n_devices)
     padded = jnp.minimum(jnp.arange(per * n_devices), m - 1)  # padded with the last room; dropped below
     room_keys = jax.random.split(k_rooms, m)[padded]
-    sc, field = env.cfg.scene, env.cfg.reward.guide_path
+    sc = env.cfg.scene
+    field = dict(path_field=env.cfg.reward.guide_path, path_clearance=env.cfg.reward.guide_clearance)
     if sc.curriculum:  # each room from its env's level, as base.py
         levels = lax.all_gather(states.level, AXIS, tiled=True)[idx][padded]
-        rooms = jax.vmap(lambda k, r: training_room(k, sc, row=r, path_field=field))(my_block(room_keys, 0),
-                                                                                    my_block(levels, 0))
+        rooms = jax.vmap(lambda k, r: training_room(k, sc, row=r, **field))(my_block(room_keys, 0),
+                                                                           my_block(levels, 0))
     else:
-        rooms = jax.vmap(lambda k: training_room(k, sc, path_field=field))(my_block(room_keys, 0))
+        rooms = jax.vmap(lambda k: training_room(k, sc, **field))(my_block(room_keys, 0))
     scenes, trials = jax.tree.map(lambda x: x[:m], gather_envs(rooms, dim=0))
     start = lax.axis_index(AXIS) * n_local
     local = jnp.where((idx >= start) & (idx < start + n_local), idx - start, n_local)  # n_local: not mine, dropped
