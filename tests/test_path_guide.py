@@ -21,8 +21,9 @@ def _octile(n: int, goal: tuple[int, int], cell: float) -> np.ndarray:
     return cell * ((hi - lo) + math.sqrt(2.0) * lo)
 
 
-def _dijkstra(free: np.ndarray, goal: tuple[int, int], cell: float) -> np.ndarray:
-    """Plain 8-connected Dijkstra from the goal cell (which counts as free)."""
+def _dijkstra(free: np.ndarray, goal: tuple[int, int], cell: float, weight: np.ndarray | None = None) -> np.ndarray:
+    """Plain 8-connected Dijkstra from the goal cell (which counts as free); with ``weight`` a
+    step costs its length times the mean weight of its two cells."""
     n, m = free.shape
     passable = free.copy()
     passable[goal] = True
@@ -37,7 +38,8 @@ def _dijkstra(free: np.ndarray, goal: tuple[int, int], cell: float) -> np.ndarra
             for dc in (-1, 0, 1):
                 rr, cc = r + dr, c + dc
                 if (dr or dc) and 0 <= rr < n and 0 <= cc < m and passable[rr, cc]:
-                    nd = d + cell * (math.sqrt(2.0) if dr and dc else 1.0)
+                    w = 1.0 if weight is None else 0.5 * (weight[r, c] + weight[rr, cc])
+                    nd = d + cell * (math.sqrt(2.0) if dr and dc else 1.0) * w
                     if nd < dist[rr, cc]:
                         dist[rr, cc] = nd
                         heapq.heappush(heap, (nd, (rr, cc)))
@@ -233,22 +235,7 @@ def test_weighted_distance_against_dijkstra_and_unit_weights():
     weight = 1.0 + 2.0 * rng.random((n, n))
     got = np.asarray(path_guide.distance_to_goal(jnp.asarray(free), jnp.array(goal), cell, 4 * n,
                                                  weight=jnp.asarray(weight, jnp.float32)))
-    # plain-Python Dijkstra, a step costing length * cell * mean weight of its two cells
-    dist = np.full((n, n), np.inf)
-    dist[goal] = 0.0
-    heap = [(0.0, goal)]
-    while heap:
-        d, (r, c) = heapq.heappop(heap)
-        if d > dist[r, c]:
-            continue
-        for dr in (-1, 0, 1):
-            for dc in (-1, 0, 1):
-                rr, cc = r + dr, c + dc
-                if (dr or dc) and 0 <= rr < n and 0 <= cc < n and free[rr, cc]:
-                    nd = d + math.hypot(dr, dc) * cell * 0.5 * (weight[r, c] + weight[rr, cc])
-                    if nd < dist[rr, cc]:
-                        dist[rr, cc] = nd
-                        heapq.heappush(heap, (nd, (rr, cc)))
+    dist = _dijkstra(free, goal, cell, weight)
     np.testing.assert_array_equal(np.isinf(got), np.isinf(dist))
     np.testing.assert_allclose(got[np.isfinite(got)], dist[np.isfinite(dist)], rtol=1e-5)
     unit = path_guide.distance_to_goal(jnp.asarray(free), jnp.array(goal), cell, 4 * n, weight=jnp.ones((n, n)))
