@@ -31,7 +31,7 @@ def _wall_scene():
 
 def _field(scene, goal):
     grid = flood.free_space_grid(scene.obstacles, 5.0, N, 0.3)
-    return path_guide.distance_to_goal(grid.free, path_guide.goal_cell(goal, 5.0, N), 10.0 / N,
+    return path_guide.distance_to_goal(grid.free, path_guide.cell_index(goal, 5.0, N), 10.0 / N,
                                        max_iters=4 * N).astype(jnp.float16)
 
 
@@ -68,10 +68,10 @@ def test_training_room_carries_a_field_only_when_asked():
     assert path.shape == (N, N) and trial.path.dtype == jnp.float16
     h = float(scene.half_size[0])
     cell = 2 * h / N
-    rc = np.asarray(path_guide.goal_cell(trial.goal, h, N))
+    rc = np.asarray(path_guide.cell_index(trial.goal, h, N))
     assert path[rc[0], rc[1]] == 0.0
     # the start lies in the goal's component, and no path is shorter than the straight line
-    sc = np.asarray(path_guide.goal_cell(trial.start[:2], h, N))
+    sc = np.asarray(path_guide.cell_index(trial.start[:2], h, N))
     straight = float(np.linalg.norm(np.asarray(trial.start[:2]) - np.asarray(trial.goal)))
     assert np.isfinite(path[sc[0], sc[1]])
     assert path[sc[0], sc[1]] >= straight - 2 * cell

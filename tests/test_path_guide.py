@@ -52,15 +52,15 @@ def _centre(n: int, h: float, rc) -> np.ndarray:
     return np.array([(rc[1] - (n - 1) / 2) * cell, (rc[0] - (n - 1) / 2) * cell], np.float32)
 
 
-def test_goal_cell_hand_values():
+def test_cell_index_hand_values():
     # n = 4 over [-1, 1]^2: cell 0.5, columns split at x = -0.5, 0, 0.5
-    assert path_guide.goal_cell(jnp.array([0.1, -0.7]), 1.0, 4).tolist() == [0, 2]
-    assert path_guide.goal_cell(jnp.array([-0.9, 0.6]), 1.0, 4).tolist() == [3, 0]
-    assert path_guide.goal_cell(jnp.array([5.0, -5.0]), 1.0, 4).tolist() == [0, 3]  # clipped
+    assert path_guide.cell_index(jnp.array([0.1, -0.7]), 1.0, 4).tolist() == [0, 2]
+    assert path_guide.cell_index(jnp.array([-0.9, 0.6]), 1.0, 4).tolist() == [3, 0]
+    assert path_guide.cell_index(jnp.array([5.0, -5.0]), 1.0, 4).tolist() == [0, 3]  # clipped
     # every cell centre maps back to its own cell
     n, h = 7, 2.3
     centres = flood.cell_centers(n, h).reshape(-1, 2)
-    rc = jax.vmap(lambda p: path_guide.goal_cell(p, h, n))(centres)
+    rc = jax.vmap(lambda p: path_guide.cell_index(p, h, n))(centres)
     r, c = np.meshgrid(np.arange(n), np.arange(n), indexing="ij")
     np.testing.assert_array_equal(np.asarray(rc), np.stack([r.ravel(), c.ravel()], -1))
 
@@ -128,7 +128,7 @@ def _wall_room(open_high: bool):
 def test_direction_goes_around_the_wall():
     for open_high in (True, False):
         n, h, free, goal, pos = _wall_room(open_high)
-        d = _dist(jnp.asarray(free), path_guide.goal_cell(jnp.asarray(goal), h, n), 2 * h / n, n * n)
+        d = _dist(jnp.asarray(free), path_guide.cell_index(jnp.asarray(goal), h, n), 2 * h / n, n * n)
         to_goal = goal - pos
         assert abs(to_goal[1]) < 0.1 * to_goal[0]  # straight through the wall, +x
         g = np.asarray(_direction(d, h, jnp.asarray(pos), jnp.asarray(to_goal)))
@@ -136,8 +136,8 @@ def test_direction_goes_around_the_wall():
         assert sign * g[1] > 2 * abs(g[0])  # along the wall, towards its open end
         # the chosen cell is free and nearer the goal than the robot's own cell
         tip = pos + g
-        rc = np.asarray(path_guide.goal_cell(jnp.asarray(tip), h, n))
-        here = np.asarray(path_guide.goal_cell(jnp.asarray(pos), h, n))
+        rc = np.asarray(path_guide.cell_index(jnp.asarray(tip), h, n))
+        here = np.asarray(path_guide.cell_index(jnp.asarray(pos), h, n))
         assert free[tuple(rc)] and d[tuple(rc)] < d[tuple(here)]
 
 
@@ -149,7 +149,7 @@ def test_direction_at_the_border_stays_in_the_room():
     free[3:6, 1:] = False
     goal = _centre(n, h, (9, 5))
     pos = _centre(n, h, (1, 1)) + np.array([0.04, 0.02], np.float32)
-    d = _dist(jnp.asarray(free), path_guide.goal_cell(jnp.asarray(goal), h, n), 2 * h / n, n * n)
+    d = _dist(jnp.asarray(free), path_guide.cell_index(jnp.asarray(goal), h, n), 2 * h / n, n * n)
     g = np.asarray(_direction(d, h, jnp.asarray(pos), jnp.asarray(goal - pos)))
     np.testing.assert_allclose(pos + g, _centre(n, h, (3, 0)), atol=1e-6)
 
@@ -160,7 +160,7 @@ def test_open_room_direction_is_exactly_to_goal():
     rng = np.random.default_rng(1)
     for _ in range(5):
         goal, pos = rng.uniform(-h, h, (2, 2)).astype(np.float32)
-        d = _dist(d_free, path_guide.goal_cell(jnp.asarray(goal), h, n), 2 * h / n, n * n)
+        d = _dist(d_free, path_guide.cell_index(jnp.asarray(goal), h, n), 2 * h / n, n * n)
         to_goal = goal - pos
         g = np.asarray(_direction(d, h, jnp.asarray(pos), jnp.asarray(to_goal)))
         np.testing.assert_array_equal(g, to_goal)
@@ -196,7 +196,7 @@ def test_jit_vmap_matches_single_calls_and_does_not_retrace():
     @chex.assert_max_traces(n=1)
     def batched(free, goal, h, pos):
         cell = 2 * h / n
-        goal_rc = jax.vmap(path_guide.goal_cell, in_axes=(0, 0, None))(goal, h, n)
+        goal_rc = jax.vmap(path_guide.cell_index, in_axes=(0, 0, None))(goal, h, n)
         d = jax.vmap(path_guide.distance_to_goal, in_axes=(0, 0, 0, None))(free, goal_rc, cell, n * n)
         return d, jax.vmap(path_guide.path_direction)(d, h, pos, goal - pos)
 
@@ -208,7 +208,7 @@ def test_jit_vmap_matches_single_calls_and_does_not_retrace():
         pos = (rng.uniform(-0.9, 0.9, (b, 2)) * h[:, None]).astype(np.float32)
         d, g = batched(jnp.asarray(free), jnp.asarray(goal), jnp.asarray(h), jnp.asarray(pos))
         for i in range(b):
-            rc = path_guide.goal_cell(jnp.asarray(goal[i]), h[i], n)
+            rc = path_guide.cell_index(jnp.asarray(goal[i]), h[i], n)
             di = _dist(jnp.asarray(free[i]), rc, 2 * h[i] / n, n * n)
             np.testing.assert_allclose(np.asarray(d[i]), np.asarray(di), rtol=1e-6)
             gi = _direction(di, h[i], jnp.asarray(pos[i]), jnp.asarray(goal[i] - pos[i]))

@@ -24,11 +24,11 @@ def _cell_size(n: int, half_extent) -> jax.Array:
     return 2.0 * jnp.asarray(half_extent, jnp.float32) / n
 
 
-def goal_cell(goal_xy: jax.Array, half_extent, n: int) -> jax.Array:
+def cell_index(xy: jax.Array, half_extent, n: int) -> jax.Array:
     """(2,) int32 row, col of the cell of the n x n grid over [-half_extent, half_extent]^2 m
-    containing goal_xy (2,) m (x picks the column, y the row; clipped into the grid)."""
+    containing the point xy (2,) m (x picks the column, y the row; clipped into the grid)."""
     cell = _cell_size(n, half_extent)
-    xy = jnp.asarray(goal_xy, jnp.float32)
+    xy = jnp.asarray(xy, jnp.float32)
     col_row = jnp.floor(xy / cell + n / 2.0).astype(jnp.int32)
     return jnp.clip(col_row[::-1], 0, n - 1)
 
@@ -56,8 +56,8 @@ def distance_to_goal(free: jax.Array, goal_rc: jax.Array, cell, max_iters, weigh
 
     Steps join free cells: orthogonal ones are ``cell`` m long, diagonal ones sqrt(2) cell
     (corner cells are not checked), times the mean of the two cells' ``weight`` (n, n) where
-    given (``clearance_weight``: the result is then a cost in weighted metres). The goal cell counts as free whatever ``free`` says. inf
-    for occupied cells, cells not connected to the goal, and cells not reached within
+    given (``clearance_weight``; the result is then a cost in weighted metres). The goal cell
+    counts as free whatever ``free`` says. inf for occupied cells, cells not connected to the goal, and cells not reached within
     ``max_iters`` rounds of Jacobi (Bellman-Ford) relaxation; the loop stops earlier once a
     round changes nothing, which takes about as many rounds as the longest path has steps.
     """
@@ -99,14 +99,16 @@ def path_direction(dist: jax.Array, half_extent, pos: jax.Array, to_goal: jax.Ar
     when no such cell has a finite distance, when the path is nearly straight (its length
     via that cell, dist + |centre - pos|, is within ``straight_ratio`` |to_goal| + one cell:
     the 8-connected metric overestimates a straight line by up to 8.2 %, so there the exact
-    goal direction serves better), or when the direction is shorter than 1e-6 m.
-    The window can see past a wall thinner than ``reach`` cells.
+    goal direction serves better), or when the direction is shorter than 1e-6 m. With a
+    clearance-weighted ``dist`` the test compares cost with length, so the straight line is
+    taken only where the path also keeps clear of obstacles. The window can see past a wall
+    thinner than ``reach`` cells.
     """
     n = dist.shape[0]
     cell = _cell_size(n, half_extent)
     pos = jnp.asarray(pos, jnp.float32)
     to_goal = jnp.asarray(to_goal, jnp.float32)
-    rc = goal_cell(pos, half_extent, n)
+    rc = cell_index(pos, half_extent, n)
 
     span = np.arange(-reach, reach + 1)
     offsets = jnp.asarray(np.stack(np.meshgrid(span, span, indexing="ij"), -1).reshape(-1, 2), jnp.int32)

@@ -256,7 +256,7 @@ def training_room(key: jax.Array, scene_cfg: SceneConfig = SceneConfig(), *, row
     if path_field:
         n = scene_cfg.reach_cells
         weight = path_guide.clearance_weight(grid.sdf, path_clearance) if path_clearance > 0.0 else None
-        path = path_guide.distance_to_goal(grid.free, path_guide.goal_cell(goal, h, n), 2.0 * h / n,
+        path = path_guide.distance_to_goal(grid.free, path_guide.cell_index(goal, h, n), 2.0 * h / n,
                                            max_iters=4 * n, weight=weight).astype(jnp.float16)
     trial = Trial(start=jnp.concatenate([start_xy, yaw0[None]]).astype(f32), goal=goal.astype(f32), path=path)
     scene = Scene(obstacles=obstacles, half_size=half_size.astype(f32), origin=jnp.zeros(2, f32))
