@@ -422,7 +422,7 @@ class BaseNavEnv:
         forward = jnp.stack([jnp.cos(yaw), jnp.sin(yaw)])
         guide_dir = None
         if cfg.reward.guide_path:
-            guide_dir = path_guide.path_direction(state.path.astype(jnp.float32), state.scene.half_size[0],
+            guide_dir = path_guide.path_direction(state.path, state.scene.half_size[0],
                                                   pos - state.scene.origin, pr.to_goal)
         inputs = RewardInputs(
             vx=v_body[0], vz=jnp.float32(0.0), forward_xy=forward,

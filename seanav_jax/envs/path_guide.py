@@ -92,7 +92,8 @@ def distance_to_goal(free: jax.Array, goal_rc: jax.Array, cell, max_iters, weigh
 def path_direction(dist: jax.Array, half_extent, pos: jax.Array, to_goal: jax.Array,
                    reach: int = 2, straight_ratio: float = 1.09) -> jax.Array:
     """World-frame direction (2,) (not unit) for the guide reward at ``pos`` (2,) m, given
-    ``dist`` (n, n) m from ``distance_to_goal`` and ``to_goal`` = goal - pos (2,) m.
+    ``dist`` (n, n) m from ``distance_to_goal`` (any float dtype, e.g. the float16 of ``Trial.path``)
+    and ``to_goal`` = goal - pos (2,) m.
 
     Points from pos to the centre of the cell of least distance among the (2 reach + 1)^2
     cells around pos's cell (cells beyond the grid count as inf). Falls back to ``to_goal``
@@ -115,7 +116,7 @@ def path_direction(dist: jax.Array, half_extent, pos: jax.Array, to_goal: jax.Ar
     idx = rc[None, :] + offsets  # (K, 2) row, col
     inside = jnp.all((idx >= 0) & (idx < n), axis=-1)
     safe = jnp.clip(idx, 0, n - 1)
-    window = jnp.where(inside, dist[safe[:, 0], safe[:, 1]], jnp.inf)
+    window = jnp.where(inside, dist[safe[:, 0], safe[:, 1]].astype(jnp.float32), jnp.inf)  # only the window cast
 
     k = jnp.argmin(window)
     d_best = window[k]
