@@ -89,6 +89,15 @@ class SensorConfig:
     ray_history: int = 5  # frames of rays (§3.2); 1 for the `history` ablation
     proprio_history: int = 10  # frames of proprio (§3.2); 1 for the `history` ablation
     use_proprio: bool = True  # False zeroes the proprio input (the `proprio` ablation)
+    # Beyond the paper (envs/progress_memory.py): the policy also observes how far it is behind
+    # the least goal distance of the episode (m) and the time since that distance last fell by
+    # more than progress_eps (s), a Bug planner's memory for leaving local minima. Base tier only.
+    progress_memory: bool = False
+    progress_eps: float = 0.05  # m
+
+    def __post_init__(self):
+        if self.progress_eps <= 0.0:
+            raise ValueError(f"progress_eps={self.progress_eps!r} m; valid: > 0")
 
 
 @dataclass(frozen=True)

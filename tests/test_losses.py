@@ -79,7 +79,8 @@ def test_interpolation_uses_one_u_per_sample():
     nxt = jax.tree.map(lambda x: x + 1.0, obs)
     u = jnp.linspace(-0.9, 0.8, 6)
     bar = interpolate_observation(obs, nxt, u)
-    for leaf_bar, leaf in zip(bar, obs):
+    assert len(jax.tree.leaves(bar)) == 3  # rays, proprio, goal (memory is None)
+    for leaf_bar, leaf in zip(jax.tree.leaves(bar), jax.tree.leaves(obs)):
         diff = np.asarray(leaf_bar - leaf).reshape(6, -1)
         np.testing.assert_allclose(diff, np.repeat(np.asarray(u)[:, None], diff.shape[1], 1), rtol=1e-5, atol=1e-6)
 
@@ -94,8 +95,8 @@ def test_lipschitz_smoothness_against_numpy():
     got = smooth(params, obs, nxt, k, lambda_pi=1.0, lambda_v=0.1)
 
     u = np.asarray(jax.random.uniform(k, (8,), minval=-1.0, maxval=1.0), np.float64)
-    o = [np.asarray(x, np.float64) for x in obs]
-    n = [np.asarray(x, np.float64) for x in nxt]
+    o = [np.asarray(x, np.float64) for x in jax.tree.leaves(obs)]
+    n = [np.asarray(x, np.float64) for x in jax.tree.leaves(nxt)]
     bar = [x + u.reshape((8,) + (1,) * (x.ndim - 1)) * (y - x) for x, y in zip(o, n)]
     mu, mu_bar = _np_net(params["actor"], *o), _np_net(params["actor"], *bar)
     v, v_bar = _np_net(params["critic"], *o)[:, 0], _np_net(params["critic"], *bar)[:, 0]

@@ -30,7 +30,7 @@ import numpy as np
 from mujoco import mjx
 
 from seanav_jax.config import ActionLossConfig, EnvConfig
-from seanav_jax.envs import curriculum, geometry, path_guide, randomization, sensors, termination
+from seanav_jax.envs import curriculum, geometry, path_guide, progress_memory, randomization, sensors, termination
 from seanav_jax.envs.assets import base_trunk_mjcf
 from seanav_jax.envs.types import Observation, Obstacles, Scene, Transition, Trial
 from seanav_jax.rewards.table import RewardInputs, weighted_terms
@@ -52,6 +52,8 @@ class EnvState(NamedTuple):
     come from (``envs/curriculum.py``; 0 and unused without ``scene.curriculum``).
     key: PRNG key. path: (n, n) float16 m, this episode's distance-to-goal field (``Trial.path``)
     with ``reward.guide_path``, all inf in a room drawn without one; None without it.
+    progress: (2,) = (best goal distance m, s since it fell) with ``sensor.progress_memory``
+    (``envs/progress_memory.py``); None without it.
     """
 
     data: mjx.Data
@@ -72,6 +74,7 @@ class EnvState(NamedTuple):
     level: jax.Array
     key: jax.Array
     path: jax.Array | None = None
+    progress: jax.Array | None = None
 
 
 class Progress(NamedTuple):
@@ -193,13 +196,16 @@ class BaseNavEnv:
         if cfg.reward.guide_path:
             n = cfg.scene.reach_cells
             path = jnp.full((n, n), jnp.inf, jnp.float16) if trial.path is None else jnp.asarray(trial.path, jnp.float16)
+        progress = None
+        if cfg.sensor.progress_memory:
+            progress = progress_memory.initial_progress(jnp.linalg.norm(goal - start[:2]))
         return EnvState(
             data=data, scene=scene, goal=goal, obs=obs, prev_action=prev_action,
             pos_hist=jnp.tile(start[:2], (s, 1)), yaw_rate_hist=jnp.zeros(s),
             step=jnp.int32(0), dwell=jnp.int32(0), dynamics=dynamics,
             collided=jnp.bool_(False), reached=jnp.bool_(False),
             spare_scene=scene, spare_trial=Trial(start, goal, path), spare_fresh=jnp.bool_(False),
-            level=jnp.int32(0), key=k_next, path=path,
+            level=jnp.int32(0), key=k_next, path=path, progress=progress,
         )
 
     def refresh_spares(self, states: EnvState, key: jax.Array) -> EnvState:
@@ -351,6 +357,7 @@ class BaseNavEnv:
             rays=jnp.tile(ray_frame, (cfg.sensor.ray_history, 1)),
             proprio=jnp.tile(proprio_frame, (cfg.sensor.proprio_history, 1)),
             goal=sensors.world_to_body(goal - start[:2], start[2]),
+            memory=jnp.zeros(2) if cfg.sensor.progress_memory else None,
         )
 
     def _progress(self, state, pos: jax.Array, yaw_rate: jax.Array) -> "Progress":
@@ -382,16 +389,21 @@ class BaseNavEnv:
         return terminated, termination.time_truncated(pr.step, self.episode_steps) & ~terminated
 
     def _next_obs(self, state, pr: "Progress", key: jax.Array, dist: jax.Array, proprio_frame: jax.Array,
-                  yaw: jax.Array) -> Observation:
-        """The next observation: rays (noisy, log-scaled) and the body-frame goal refreshed every
+                  yaw: jax.Array, progress: jax.Array | None = None) -> Observation:
+        """The next observation: rays (noisy, log-scaled), the body-frame goal and (with
+        ``progress``, the state's after this step) the progress memory refreshed every
         ``sensor.ray_period`` steps, ``proprio_frame`` pushed every step."""
         cfg = self.cfg
         refresh = pr.step % cfg.sensor.ray_period == 0
         ray_frame = self._ray_frame(key, dist)
+        memory = None
+        if progress is not None:
+            memory = jnp.where(refresh, progress_memory.memory_observation(progress, pr.goal_dist), state.obs.memory)
         return Observation(
             rays=jnp.where(refresh, sensors.push_history(state.obs.rays, ray_frame), state.obs.rays),
             proprio=sensors.push_history(state.obs.proprio, proprio_frame),
             goal=jnp.where(refresh, sensors.world_to_body(pr.to_goal, yaw), state.obs.goal),
+            memory=memory,
         )
 
     # ------------------------------------------------------------------ step
@@ -439,7 +451,10 @@ class BaseNavEnv:
         blowup = ~(jnp.all(jnp.isfinite(qpos)) & jnp.all(jnp.isfinite(qvel)) & jnp.isfinite(reward)) | (
             depth > cfg.blowup_depth)
         terminated, truncated = self._episode_end(pr, collision)
-        obs = self._next_obs(state, pr, k_ray, dist, self._proprio(k_prop, command, v_body, yaw_rate), yaw)
+        progress = None
+        if cfg.sensor.progress_memory:
+            progress = progress_memory.update_progress(state.progress, pr.goal_dist, cfg.dt, cfg.sensor.progress_eps)
+        obs = self._next_obs(state, pr, k_ray, dist, self._proprio(k_prop, command, v_body, yaw_rate), yaw, progress)
         collided = state.collided | collision_expanded
         reached = state.reached | pr.inside
         new_state = EnvState(
@@ -447,7 +462,7 @@ class BaseNavEnv:
             pos_hist=pr.pos_hist, yaw_rate_hist=pr.yaw_rate_hist, step=pr.step, dwell=pr.dwell,
             dynamics=state.dynamics, collided=collided, reached=reached,
             spare_scene=state.spare_scene, spare_trial=state.spare_trial, spare_fresh=state.spare_fresh,
-            level=state.level, key=k_next, path=state.path,
+            level=state.level, key=k_next, path=state.path, progress=progress,
         )
         metrics = self._task_metrics(pr, collision, collision_expanded, inputs.speed, collided, reached, blowup)
         transition = Transition(

@@ -81,11 +81,15 @@ class Observation(NamedTuple):
     rays: (..., H_rho, 31) log-scaled ray distances, log(clip(d, 0.1, 5.0)).
     proprio: (..., H_i, 12) = gravity (3), previous action (3), lin vel (3), ang vel (3), robot frame.
     goal: (..., 2) m, relative goal position in the robot frame (refreshed at 10 Hz).
+    memory: (..., 2) = (m behind the episode's least goal distance, s since it last fell),
+    refreshed with the goal, with ``sensor.progress_memory`` (``envs/progress_memory.py``);
+    None without it.
     """
 
     rays: jax.Array
     proprio: jax.Array
     goal: jax.Array
+    memory: jax.Array | None = None
 
 
 class Transition(NamedTuple):

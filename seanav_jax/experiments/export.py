@@ -80,12 +80,18 @@ def onnx_available() -> bool:
     return True
 
 
+NO_MEMORY_EXPORT = ("the policy observes the progress memory (sensor.progress_memory=true), which the deployment "
+                    "files do not compute yet; export a policy trained without it")
+
+
 def export_policy(params, cfg: TrainConfig, out_dir, seed: int = 0, with_onnx: bool | None = None,
                   manifest: dict | None = None) -> list[Path]:
     """Write the deployment files of seed ``seed`` into ``out_dir``; returns their paths.
 
     ``with_onnx`` None means: when ``onnx`` is importable. Each file is written atomically.
     """
+    if cfg.env.sensor.progress_memory:
+        raise ValueError(NO_MEMORY_EXPORT)
     out_dir = Path(out_dir)
     arrays = deployment_arrays(params, cfg, seed)
     with_onnx = onnx_available() if with_onnx is None else with_onnx
@@ -129,6 +135,8 @@ def main(argv=None) -> int:
     if out.is_dir() and any(out.iterdir()) and not args.overwrite:
         fail(f"--out {out} exists and is not empty; pass --overwrite to replace the export files in it")
     params, cfg, prov = load_policy_or_fail(args.policy, args.policy_seed)
+    if cfg.env.sensor.progress_memory:
+        fail(f"--policy {args.policy}: {NO_MEMORY_EXPORT}")
     manifest = {"policy": str(args.policy), "policy_provenance": prov, "provenance": provenance(time.time() - t0)}
     paths = export_policy(params, cfg, out, args.policy_seed, with_onnx=False if args.no_onnx else None,
                           manifest=manifest)

@@ -11,7 +11,8 @@ Long runs fit 10-minute pieces: --minutes stops at a chunk boundary, --resume co
 --init-policy starts the actor and critic from a policy file (fine-tuning: run seed i takes
 the file's seed i mod S); its path and sha256 go in wall.json and the provenance. A file whose
 ray fan is a subset of the run's (31 rays over +-90 deg into 61 over 360 deg) is widened: the
-new rays start with zero weight (``ppo.ray_fan``).
+new rays start with zero weight (``ppo.ray_fan``); a run with ``sensor.progress_memory`` starts
+from a file without it with the memory's inputs at zero weight (``ppo.memory_inputs``).
 """
 from __future__ import annotations
 
@@ -240,9 +241,12 @@ def resumed_config(run_dir: Path) -> TrainConfig:
 
 def initial_params(path: str, trainer, seeds: int, cfg: TrainConfig) -> tuple[dict, dict]:
     """--init-policy: (the file's params for ``seeds`` seeds, leaves (seeds, ...), {"path", "sha256"}
-    plus "widened_rays" when the file's ray fan was widened to the run's); one-line error
+    plus "widened_rays" when the file's ray fan was widened to the run's and "added_memory_inputs"
+    when the run adds the progress memory to a file without it); one-line error
     (exit 2) for a bad file or one whose network is not the run's."""
     from seanav_jax.io.policy import params_mismatch
+    from seanav_jax.envs.progress_memory import MEMORY_SIZE
+    from seanav_jax.ppo.memory_inputs import add_memory_inputs
     from seanav_jax.ppo.ray_fan import ray_index_map, widen_ray_fan
     from seanav_jax.ppo.train import seed_params
 
@@ -261,6 +265,12 @@ def initial_params(path: str, trainer, seeds: int, cfg: TrainConfig) -> tuple[di
                                       "index": index.tolist()}
             print(f"widening the file's {old.n_rays}-ray fan to the run's {new.n_rays} rays "
                   f"(the new rays start with zero weight)")
+    if problem and new.progress_memory and not old.progress_memory:
+        # A file trained without the progress memory: its features start with zero weight.
+        params = add_memory_inputs(params, MEMORY_SIZE)
+        problem = params_mismatch(params, like)
+        record["added_memory_inputs"] = MEMORY_SIZE
+        print(f"adding the progress memory's {MEMORY_SIZE} inputs to the file's network (they start with zero weight)")
     if problem:
         fail(f"--init-policy {path}: {problem}; the file's network (ppo.network, observation sizes) must be the run's"
              " (or its ray fan a subset of the run's, at the same history)")

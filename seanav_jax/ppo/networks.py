@@ -4,7 +4,8 @@ Each network has its own two history encoders:
   external encoder: flattened ray history (H_rho * R) -> z_rho (latent, 16)
   internal encoder: flattened proprio history (H_i * 12) -> z_i (latent, 16)
 and an MLP (``hidden`` = [512, 256, 128], ELU) on
-  concat(z_rho, z_i, newest ray frame (R), newest proprio frame (12), goal features (3)).
+  concat(z_rho, z_i, newest ray frame (R), newest proprio frame (12), goal features (3)),
+  plus the progress memory's features (2) where the observation has one (``obs.memory``).
 The actor MLP outputs the mean of the 3 velocity commands (cx m/s, cy m/s, cyaw rad/s);
 its log-std is a state-independent vector. The critic MLP outputs a scalar value.
 
@@ -81,18 +82,24 @@ def goal_features(goal: jax.Array) -> jax.Array:
     return jnp.concatenate([goal / dist, jnp.log1p(dist)], axis=-1)
 
 
+def memory_features(memory: jax.Array) -> jax.Array:
+    """(..., 2) = (m behind the best goal distance, s since) -> (..., 2) = (log1p(m), s / 10)."""
+    return jnp.concatenate([jnp.log1p(memory[..., :1]), memory[..., 1:] / 10.0], axis=-1)
+
+
 def _flat_history(x: jax.Array) -> jax.Array:
     """(..., H, D) -> (..., H * D), newest frame last."""
     return x.reshape(x.shape[:-2] + (x.shape[-2] * x.shape[-1],))
 
 
 def encode(net: dict, obs: Observation) -> jax.Array:
-    """Encoders + newest frames + goal features: (..., 2 * latent + R + 12 + 3)."""
+    """Encoders + newest frames + goal features (+ memory features): (..., 2 * latent + R + 12 + 3 [+ 2])."""
     z_rho = mlp(net["ray_encoder"], _flat_history(obs.rays))
     z_i = mlp(net["proprio_encoder"], _flat_history(obs.proprio))
-    return jnp.concatenate(
-        [z_rho, z_i, obs.rays[..., -1, :], obs.proprio[..., -1, :], goal_features(obs.goal)], axis=-1
-    )
+    parts = [z_rho, z_i, obs.rays[..., -1, :], obs.proprio[..., -1, :], goal_features(obs.goal)]
+    if obs.memory is not None:
+        parts.append(memory_features(obs.memory))
+    return jnp.concatenate(parts, axis=-1)
 
 
 def _net_sizes(obs_example: Observation, net_cfg: NetworkConfig, n_out: int) -> dict:
@@ -101,7 +108,7 @@ def _net_sizes(obs_example: Observation, net_cfg: NetworkConfig, n_out: int) -> 
     h_i, p = obs_example.proprio.shape[-2:]
     g = obs_example.goal.shape[-1]
     enc = tuple(net_cfg.encoder_hidden)
-    n_feat = 2 * net_cfg.latent + r + p + (g + 1)
+    n_feat = 2 * net_cfg.latent + r + p + (g + 1) + (0 if obs_example.memory is None else obs_example.memory.shape[-1])
     return {
         "ray_encoder": (h_rho * r, *enc, net_cfg.latent),
         "proprio_encoder": (h_i * p, *enc, net_cfg.latent),
