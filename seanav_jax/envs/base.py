@@ -357,7 +357,7 @@ class BaseNavEnv:
             rays=jnp.tile(ray_frame, (cfg.sensor.ray_history, 1)),
             proprio=jnp.tile(proprio_frame, (cfg.sensor.proprio_history, 1)),
             goal=sensors.world_to_body(goal - start[:2], start[2]),
-            memory=jnp.zeros(2) if cfg.sensor.progress_memory else None,
+            memory=jnp.zeros(progress_memory.MEMORY_SIZE) if cfg.sensor.progress_memory else None,
         )
 
     def _progress(self, state, pos: jax.Array, yaw_rate: jax.Array) -> "Progress":

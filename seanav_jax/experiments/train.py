@@ -244,8 +244,8 @@ def initial_params(path: str, trainer, seeds: int, cfg: TrainConfig) -> tuple[di
     plus "widened_rays" when the file's ray fan was widened to the run's and "added_memory_inputs"
     when the run adds the progress memory to a file without it); one-line error
     (exit 2) for a bad file or one whose network is not the run's."""
-    from seanav_jax.io.policy import params_mismatch
     from seanav_jax.envs.progress_memory import MEMORY_SIZE
+    from seanav_jax.io.policy import params_mismatch
     from seanav_jax.ppo.memory_inputs import add_memory_inputs
     from seanav_jax.ppo.ray_fan import ray_index_map, widen_ray_fan
     from seanav_jax.ppo.train import seed_params

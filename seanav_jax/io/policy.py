@@ -16,6 +16,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from seanav_jax.config import TrainConfig, from_dict
+from seanav_jax.envs.progress_memory import MEMORY_SIZE
 from seanav_jax.envs.types import Observation
 from seanav_jax.io.checkpoint import atomic_write_bytes
 
@@ -63,7 +64,7 @@ def example_observation(cfg: TrainConfig) -> Observation:
     """A zero observation with the shapes the env of ``cfg`` produces (unbatched)."""
     s = cfg.env.sensor
     return Observation(rays=jnp.zeros((s.ray_history, s.n_rays)), proprio=jnp.zeros((s.proprio_history, 12)),
-                       goal=jnp.zeros(2), memory=jnp.zeros(2) if s.progress_memory else None)
+                       goal=jnp.zeros(2), memory=jnp.zeros(MEMORY_SIZE) if s.progress_memory else None)
 
 
 def save_policy(path, params, cfg: TrainConfig, provenance: dict) -> Path:
