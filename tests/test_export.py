@@ -1,5 +1,6 @@
 """Policy export: the NumPy module equals the JAX policy (one step, and its own histories
-against the env's over a rollout), ONNX equals it too, and the command line refuses bad input."""
+against the env's over a rollout, with and without the progress memory), ONNX equals it too,
+and the command line refuses bad input."""
 import ast
 import importlib.util
 import subprocess
@@ -88,20 +89,25 @@ def test_exported_module_imports_only_numpy(shipped):
         assert not any(z[k].dtype == object for k in z.files)
 
 
-def test_controller_keeps_the_envs_histories(tmp_path):
-    p = init_policy(jax.random.PRNGKey(1), example_observation(CFG), CFG.ppo.network)
+MEMORY_CFG = replace(CFG, **{"env.sensor.progress_memory": True})
+
+
+@pytest.mark.parametrize("cfg", [CFG, MEMORY_CFG], ids=["plain", "progress_memory"])
+def test_controller_keeps_the_envs_histories(tmp_path, cfg):
+    p = init_policy(jax.random.PRNGKey(1), example_observation(cfg), cfg.ppo.network)
     p["actor"]["mlp"][-1]["w"] = p["actor"]["mlp"][-1]["w"] * 150.0  # O(1) commands, some saturated
     params = jax.tree.map(lambda x: x[None], p)
-    export.export_policy(params, CFG, tmp_path, with_onnx=False)
+    export.export_policy(params, cfg, tmp_path, with_onnx=False)
     ctrl = import_module(tmp_path / "seanav_policy.py").Controller.load(tmp_path / "policy_weights.npz")
+    assert ctrl.policy.progress_memory == cfg.env.sensor.progress_memory
     scene, _, _ = load_scene({"arena": {"size": [12.0, 5.0]},
                               "obstacles": [{"shape": "cylinder", "center": [-3.0, 0.8], "radius": 0.3},
                                             {"shape": "box", "center": [-2.0, -1.5], "size": [1.0, 0.5]}]},
-                             CFG.env.scene)
+                             cfg.env.scene)
     start, goal = jnp.array([-4.0, 0.0, 0.2]), jnp.array([3.0, 1.0])
-    ref = env_rollout(CFG.env, p, jax.random.PRNGKey(2), scene, Trial(start, goal))
+    ref = env_rollout(cfg.env, p, jax.random.PRNGKey(2), scene, Trial(start, goal))
     qpos, obs = ref["qpos"], ref["obs"]
-    s = CFG.env.sensor
+    s = cfg.env.sensor
     cast = jax.jit(jax.vmap(lambda q: geometry.ray_distances(
         q[:2], geometry.ray_directions(q[2], s.n_rays, s.fov), scene.obstacles, 50.0)))
     raw = np.asarray(cast(jnp.asarray(qpos)))  # raw metres, beyond ray_max too: the module clips
@@ -114,7 +120,9 @@ def test_controller_keeps_the_envs_histories(tmp_path):
         built = ctrl.proprio_frame(frame[:3], frame[6:9], frame[9:12])  # previous command from the controller
         np.testing.assert_allclose(built, frame, atol=TOL)
         command = ctrl.act(raw[t], built, goal_body[t])
-        rays, proprio, g = ctrl.observation()
+        rays, proprio, g, *memory = ctrl.observation()
+        if cfg.env.sensor.progress_memory:
+            np.testing.assert_allclose(memory[0], obs.memory[t], atol=TOL, err_msg=f"memory, step {t}")
         np.testing.assert_allclose(rays, obs.rays[t], atol=TOL, err_msg=f"rays, step {t}")
         np.testing.assert_allclose(proprio, obs.proprio[t], atol=TOL, err_msg=f"proprio, step {t}")
         np.testing.assert_allclose(g, obs.goal[t], atol=TOL, err_msg=f"goal, step {t}")
@@ -123,6 +131,8 @@ def test_controller_keeps_the_envs_histories(tmp_path):
     # the histories did wrap: ray frames changed at the 10 Hz refreshes only
     assert not np.allclose(obs.rays[0], obs.rays[-1])
     assert np.array_equal(obs.rays[6], obs.rays[9]) and not np.array_equal(obs.rays[9], obs.rays[10])
+    if cfg.env.sensor.progress_memory:  # the robot fell behind its best and the clock ran on
+        assert obs.memory[:, 0].max() > 0.1 and obs.memory[-1, 1] > 1.0
     ctrl.reset()
     assert ctrl.calls == 0 and not ctrl.last_command.any()
 
@@ -139,6 +149,30 @@ def test_onnx_model_equals_the_jax_policy(shipped):
     np.testing.assert_allclose(command, np.clip(want, low, high), atol=TOL)
     one = session.run(["mean"], {"rays": obs.rays[:1], "proprio": obs.proprio[:1], "goal": obs.goal[:1]})[0]
     np.testing.assert_allclose(one, want[:1], atol=TOL)
+
+
+def test_progress_memory_policy_exports(tmp_path):
+    """A progress-memory policy: the NumPy module and ONNX take the memory as the JAX policy does."""
+    p = init_policy(jax.random.PRNGKey(4), example_observation(MEMORY_CFG), MEMORY_CFG.ppo.network)
+    p["actor"]["mlp"][-1]["w"] = p["actor"]["mlp"][-1]["w"] * 150.0
+    params = jax.tree.map(lambda x: x[None], p)
+    export.export_policy(params, MEMORY_CFG, tmp_path, with_onnx=export.onnx_available())
+    policy = import_module(tmp_path / "seanav_policy.py").Policy.load(tmp_path / "policy_weights.npz")
+    assert policy.progress_memory and policy.progress_eps == pytest.approx(0.05)
+    rng = np.random.default_rng(7)
+    obs = random_observations(MEMORY_CFG, 32)._replace(
+        memory=np.abs(rng.normal(0, [2.0, 8.0], (32, 2))).astype(np.float32))
+    want = np.asarray(policy_mean(p, jax.tree.map(jnp.asarray, obs)))
+    np.testing.assert_allclose(policy.mean(obs.rays, obs.proprio, obs.goal, obs.memory), want, atol=TOL)
+    # the memory matters to this network, and leaving it out is an error
+    other = policy.mean(obs.rays, obs.proprio, obs.goal, obs.memory + np.float32([1.0, 5.0]))
+    assert np.abs(other - want).max() > 1e-3
+    with pytest.raises(ValueError, match="progress memory"):
+        policy.mean(obs.rays, obs.proprio, obs.goal)
+    ort = pytest.importorskip("onnxruntime")
+    session = ort.InferenceSession(str(tmp_path / "policy.onnx"), providers=["CPUExecutionProvider"])
+    mean, = session.run(["mean"], {"rays": obs.rays, "proprio": obs.proprio, "goal": obs.goal, "memory": obs.memory})
+    np.testing.assert_allclose(mean, want, atol=TOL)
 
 
 def test_safe_range_clip_is_exported():

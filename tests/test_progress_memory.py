@@ -1,6 +1,6 @@
 """``sensor.progress_memory`` (envs/progress_memory.py): the best goal distance and the time
 since it fell, kept by the base tier's step, observed by the policy, and added to a policy
-trained without it at zero weight."""
+trained without it at zero weight. Its export is pinned in tests/test_export.py."""
 import functools
 from typing import NamedTuple
 
@@ -219,13 +219,8 @@ def test_init_policy_adds_the_memory_to_a_file_without_it(tmp_path):
     np.testing.assert_array_equal(w[0, :-MEMORY_SIZE], np.asarray(file_params["actor"]["mlp"][0]["w"][0]))
 
 
-def test_legged_tier_and_export_refuse_the_memory(tmp_path):
+def test_legged_tier_refuses_the_memory():
     from seanav_jax.envs.legged_nav import LeggedNavEnv
-    from seanav_jax.experiments.export import export_policy
 
     with pytest.raises(ValueError, match="progress_memory"):
         LeggedNavEnv(replace(EnvConfig(), **{"sensor.progress_memory": True}), loco_params={})
-    cfg = replace(PRESETS["tiny"], **{"env.sensor.progress_memory": True})
-    with pytest.raises(ValueError, match="progress_memory"):
-        export_policy({}, cfg, tmp_path / "out")
-    assert not (tmp_path / "out").exists()

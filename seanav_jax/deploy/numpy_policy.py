@@ -15,6 +15,9 @@ Inputs of ``act`` (robot frame: x forward, y left, z up):
   proprio: (12,) = gravity direction (3), previous command (3), linear velocity (3, m/s),
     angular velocity (3, rad/s);
   goal_xy_body: (2,) m, the goal relative to the robot.
+A policy trained with the progress memory (``policy.progress_memory``) also reads how far the
+robot is behind its least goal distance of the episode and the time since that distance last
+fell by more than ``policy.progress_eps`` m; the controller keeps both from the goal inputs.
 It returns the command (cx m/s, cy m/s, cyaw rad/s), saturated to the robot's range.
 
 Timing as in training: proprio frames enter a history every call (50 Hz); ray frames and
@@ -26,6 +29,7 @@ import numpy as np
 
 FORMAT = "seanav-numpy-policy/1"
 GOAL_EPS = 1e-6  # m, floor of |goal| in the direction features
+SINCE_CAP = 30.0  # s, the progress memory's clock stops here
 PARTS = ("ray_encoder", "proprio_encoder", "mlp")
 
 
@@ -46,6 +50,11 @@ def goal_features(goal):
     """(..., 2) m -> (..., 3) = (goal / max(|goal|, 1e-6), log1p(|goal|))."""
     dist = np.sqrt(np.maximum(np.sum(goal * goal, axis=-1, keepdims=True), GOAL_EPS**2))
     return np.concatenate([goal / dist, np.log1p(dist)], axis=-1)
+
+
+def memory_features(memory):
+    """(..., 2) = (m behind the best goal distance, s since) -> (..., 2) = (log1p(m), s / 10)."""
+    return np.concatenate([np.log1p(memory[..., :1]), memory[..., 1:] / 10.0], axis=-1)
 
 
 class Policy:
@@ -70,6 +79,9 @@ class Policy:
         self.ray_history = scalar("sensor/ray_history", int)
         self.proprio_history = scalar("sensor/proprio_history", int)
         self.use_proprio = scalar("sensor/use_proprio", bool)
+        # files exported before the progress memory existed have no such key
+        self.progress_memory = "sensor/progress_memory" in arrays and scalar("sensor/progress_memory", bool)
+        self.progress_eps = scalar("sensor/progress_eps") if self.progress_memory else 0.0
         self.dt = scalar("control/dt")
         self.command_low = np.asarray(arrays["command/low"], np.float32)
         self.command_high = np.asarray(arrays["command/high"], np.float32)
@@ -83,15 +95,20 @@ class Policy:
         """log(clip(d, ray_min, ray_max)) for raw distances (..., R) in metres."""
         return np.log(np.clip(np.asarray(distances, np.float32), self.ray_min, self.ray_max))
 
-    def mean(self, rays, proprio, goal):
+    def mean(self, rays, proprio, goal, memory=None):
         """The policy's mean command (..., 3) from stacked observations, newest frame last:
-        rays (..., H_rho, R) log-scaled, proprio (..., H_i, 12), goal (..., 2) m."""
+        rays (..., H_rho, R) log-scaled, proprio (..., H_i, 12), goal (..., 2) m, and with
+        the progress memory memory (..., 2) = (m behind the best goal distance, s since)."""
+        if self.progress_memory and memory is None:
+            raise ValueError("this policy reads the progress memory: pass memory (..., 2) = (m behind the best, s since)")
         rays, proprio, goal = (np.asarray(a, np.float32) for a in (rays, proprio, goal))
         flat = lambda x: x.reshape(x.shape[:-2] + (x.shape[-2] * x.shape[-1],))
         z_rho = mlp(self.layers["ray_encoder"], flat(rays))
         z_i = mlp(self.layers["proprio_encoder"], flat(proprio))
-        feats = np.concatenate([z_rho, z_i, rays[..., -1, :], proprio[..., -1, :], goal_features(goal)], axis=-1)
-        return mlp(self.layers["mlp"], feats)
+        parts = [z_rho, z_i, rays[..., -1, :], proprio[..., -1, :], goal_features(goal)]
+        if self.progress_memory:
+            parts.append(memory_features(np.asarray(memory, np.float32)))
+        return mlp(self.layers["mlp"], np.concatenate(parts, axis=-1))
 
     def saturate(self, command):
         """The command the robot executes: clipped to [command_low, command_high]."""
@@ -135,6 +152,9 @@ class Controller:
         self.calls = 0
         self.goal = np.zeros(2, np.float32)
         self.last_command = np.zeros(3, np.float32)
+        self.best = np.float32(0.0)  # m, the least goal distance (progress memory)
+        self.since = np.float32(0.0)  # s since it last fell by more than progress_eps
+        self.memory = np.zeros(2, np.float32)
 
     def proprio_frame(self, gravity, lin_vel, ang_vel):
         """The 12-d frame from gravity (3), linear (3, m/s) and angular velocity (3, rad/s),
@@ -143,22 +163,37 @@ class Controller:
                                np.asarray(lin_vel, np.float32), np.asarray(ang_vel, np.float32)])
 
     def observation(self):
-        """The stacked observation the policy sees now: rays (H_rho, R), proprio (H_i, 12), goal (2,)."""
-        return self.rays.ordered(), self.proprio.ordered(), self.goal.copy()
+        """The stacked observation the policy sees now: rays (H_rho, R), proprio (H_i, 12), goal (2,),
+        and with the progress memory memory (2,)."""
+        obs = (self.rays.ordered(), self.proprio.ordered(), self.goal.copy())
+        return obs + (self.memory.copy(),) if self.policy.progress_memory else obs
+
+    def _update_progress(self, goal_dist):
+        """The best goal distance and the clock after this call's goal_dist (m)."""
+        if goal_dist < self.best - np.float32(self.policy.progress_eps):
+            self.best, self.since = goal_dist, np.float32(0.0)
+        else:
+            self.since = np.minimum(self.since + np.float32(self.policy.dt), np.float32(SINCE_CAP))
 
     def act(self, ray_distances, proprio, goal):
         """Update the histories with this step's inputs; return the command (3,)."""
         p = self.policy
         frame = np.asarray(proprio, np.float32) if p.use_proprio else np.zeros(12, np.float32)
+        goal = np.asarray(goal, np.float32)
+        goal_dist = np.sqrt(np.sum(goal * goal, dtype=np.float32))
         if self.calls == 0:
             self.rays.fill(p.log_rays(ray_distances))
             self.proprio.fill(frame)
-            self.goal = np.asarray(goal, np.float32).copy()
+            self.goal = goal.copy()
+            self.best, self.since = goal_dist, np.float32(0.0)
+            self.memory = np.zeros(2, np.float32)
         else:
             self.proprio.push(frame)
+            self._update_progress(goal_dist)
             if self.calls % p.ray_period == 0:
                 self.rays.push(p.log_rays(ray_distances))
-                self.goal = np.asarray(goal, np.float32).copy()
+                self.goal = goal.copy()
+                self.memory = np.array([max(goal_dist - self.best, 0.0), self.since], np.float32)
         self.calls += 1
         self.last_command = p.saturate(p.mean(*self.observation())).astype(np.float32)
         return self.last_command.copy()

@@ -1,7 +1,9 @@
 """The actor as an ONNX graph, written node by node with ``onnx.helper`` from exported weights.
 
 Inputs (float32, batch N free): ``rays`` (N, H_rho, R) log-scaled ray history, ``proprio``
-(N, H_i, 12), ``goal`` (N, 2) m; newest frames last, exactly the env's Observation.
+(N, H_i, 12), ``goal`` (N, 2) m, and for a policy trained with the progress memory ``memory``
+(N, 2) = (m behind the best goal distance, s since); newest frames last, exactly the env's
+Observation.
 Outputs: ``mean`` (N, 3), the policy's mean command, and ``command`` (N, 3), the same
 clipped to the robot's command range. The histories are the caller's job here (the NumPy
 module's Controller keeps them).
@@ -53,7 +55,14 @@ def actor_model(arrays: dict):
     dist = node("Sqrt", [node("Max", [sq, const("goal_eps_sq", GOAL_EPS**2)], "goal_sq_floor")], "goal_dist")
     direction = node("Div", ["goal", dist], "goal_dir")
     log_dist = node("Log", [node("Add", [dist, const("one", 1.0)], "goal_dist_p1")], "goal_log1p")
-    feats = node("Concat", [z_rho, z_i, ray_now, prop_now, direction, log_dist], "features", axis=-1)
+    parts = [z_rho, z_i, ray_now, prop_now, direction, log_dist]
+    memory = "sensor/progress_memory" in arrays and bool(np.asarray(arrays["sensor/progress_memory"]))
+    if memory:  # (log1p(m behind the best goal distance), s since / 10)
+        behind = node("Gather", ["memory", const("memory_behind_index", [0], np.int64)], "memory_behind", axis=1)
+        since = node("Gather", ["memory", const("memory_since_index", [1], np.int64)], "memory_since", axis=1)
+        parts += [node("Log", [node("Add", [behind, const("one_m", 1.0)], "memory_behind_p1")], "memory_log1p"),
+                  node("Mul", [since, const("tenth", 0.1)], "memory_since_scaled")]
+    feats = node("Concat", parts, "features", axis=-1)
     mean = node("Identity", [mlp("mlp", feats)], "mean")
     low = const("command_low", arrays["command/low"])
     high = const("command_high", arrays["command/high"])
@@ -64,7 +73,8 @@ def actor_model(arrays: dict):
         nodes, "seanav_actor",
         inputs=[helper.make_tensor_value_info("rays", f32, ["N", h_rho, n_rays]),
                 helper.make_tensor_value_info("proprio", f32, ["N", h_i, 12]),
-                helper.make_tensor_value_info("goal", f32, ["N", 2])],
+                helper.make_tensor_value_info("goal", f32, ["N", 2])]
+        + ([helper.make_tensor_value_info("memory", f32, ["N", 2])] if memory else []),
         outputs=[helper.make_tensor_value_info("mean", f32, ["N", 3]),
                  helper.make_tensor_value_info("command", f32, ["N", 3])],
         initializer=inits)

@@ -7,9 +7,11 @@ DIR receives
   policy_weights.npz  one seed's actor weights and the sensor / command settings, no pickles;
   seanav_policy.py    imports only numpy: ``Controller.load(DIR / "policy_weights.npz")``
                       keeps the ray (10 Hz) and proprio (50 Hz) histories and maps raw ray
-                      distances (m), proprio and goal to the command (cx, cy, cyaw);
-  policy.onnx         the actor on already-stacked, log-scaled observations (outputs the mean
-                      and the saturated command);
+                      distances (m), proprio and goal to the command (cx, cy, cyaw), keeping
+                      the progress memory too for a policy trained with it;
+  policy.onnx         the actor on already-stacked, log-scaled observations (and the memory, an
+                      input "memory" (N, 2), for such a policy; outputs the mean and the
+                      saturated command);
   export.json         what was exported, from which policy file, and the provenance.
 """
 from __future__ import annotations
@@ -59,6 +61,7 @@ def deployment_arrays(params, cfg: TrainConfig, seed: int = 0) -> dict[str, np.n
         "sensor/ray_min": np.array(s.ray_min), "sensor/ray_max": np.array(s.ray_max),
         "sensor/ray_period": np.array(s.ray_period), "sensor/ray_history": np.array(s.ray_history),
         "sensor/proprio_history": np.array(s.proprio_history), "sensor/use_proprio": np.array(s.use_proprio),
+        "sensor/progress_memory": np.array(s.progress_memory), "sensor/progress_eps": np.array(s.progress_eps),
         "control/dt": np.array(cfg.env.dt), "command/low": low, "command/high": high,
     })
     return out
@@ -80,18 +83,12 @@ def onnx_available() -> bool:
     return True
 
 
-NO_MEMORY_EXPORT = ("the policy observes the progress memory (sensor.progress_memory=true), which the deployment "
-                    "files do not compute yet; export a policy trained without it")
-
-
 def export_policy(params, cfg: TrainConfig, out_dir, seed: int = 0, with_onnx: bool | None = None,
                   manifest: dict | None = None) -> list[Path]:
     """Write the deployment files of seed ``seed`` into ``out_dir``; returns their paths.
 
     ``with_onnx`` None means: when ``onnx`` is importable. Each file is written atomically.
     """
-    if cfg.env.sensor.progress_memory:
-        raise ValueError(NO_MEMORY_EXPORT)
     out_dir = Path(out_dir)
     arrays = deployment_arrays(params, cfg, seed)
     with_onnx = onnx_available() if with_onnx is None else with_onnx
@@ -135,8 +132,6 @@ def main(argv=None) -> int:
     if out.is_dir() and any(out.iterdir()) and not args.overwrite:
         fail(f"--out {out} exists and is not empty; pass --overwrite to replace the export files in it")
     params, cfg, prov = load_policy_or_fail(args.policy, args.policy_seed)
-    if cfg.env.sensor.progress_memory:
-        fail(f"--policy {args.policy}: {NO_MEMORY_EXPORT}")
     manifest = {"policy": str(args.policy), "policy_provenance": prov, "provenance": provenance(time.time() - t0)}
     paths = export_policy(params, cfg, out, args.policy_seed, with_onnx=False if args.no_onnx else None,
                           manifest=manifest)
