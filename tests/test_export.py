@@ -13,6 +13,7 @@ import pytest
 
 from seanav_jax.config import PRESETS, EnvConfig, RandomizationConfig, replace
 from seanav_jax.envs import geometry
+from seanav_jax.envs.progress_memory import SINCE_CAP
 from seanav_jax.envs.scene_file import load_scene
 from seanav_jax.envs.sensors import world_to_body
 from seanav_jax.envs.types import Observation, Trial
@@ -157,8 +158,10 @@ def test_progress_memory_policy_exports(tmp_path):
     p["actor"]["mlp"][-1]["w"] = p["actor"]["mlp"][-1]["w"] * 150.0
     params = jax.tree.map(lambda x: x[None], p)
     export.export_policy(params, MEMORY_CFG, tmp_path, with_onnx=export.onnx_available())
-    policy = import_module(tmp_path / "seanav_policy.py").Policy.load(tmp_path / "policy_weights.npz")
+    mod = import_module(tmp_path / "seanav_policy.py")
+    policy = mod.Policy.load(tmp_path / "policy_weights.npz")
     assert policy.progress_memory and policy.progress_eps == pytest.approx(0.05)
+    assert mod.SINCE_CAP == SINCE_CAP  # the NumPy-only module keeps its own copy of the env's cap
     rng = np.random.default_rng(7)
     obs = random_observations(MEMORY_CFG, 32)._replace(
         memory=np.abs(rng.normal(0, [2.0, 8.0], (32, 2))).astype(np.float32))
