@@ -77,9 +77,10 @@ def evaluation_action(params, state, t, action_noise: float = 0.0) -> jax.Array:
     return mean + action_noise * jnp.exp(policy_log_std(params)) * jax.random.normal(k, mean.shape, mean.dtype)
 
 
-def trial_step(env: BaseNavEnv, params, state, outcome: TrialOutcome, t, action_noise: float = 0.0):
+def trial_step(env: BaseNavEnv, params, state, outcome: TrialOutcome, t, action_noise: float = 0.0, act=None):
     """Control step ``t`` (0-based) of one trial (unbatched) under ``evaluation_action``
-    (the policy mean unless ``action_noise`` > 0).
+    (the policy mean unless ``action_noise`` > 0), or under ``act(params, state, t) -> (3,)``
+    command when given (a controller that is not a policy, ``experiments/oracle.py``).
 
     Returns (next state, outcome, Transition). The outcome stops changing once the trial
     succeeded or (legged tier) fell; a fall on the step that reaches the goal is a fall. The
@@ -87,7 +88,8 @@ def trial_step(env: BaseNavEnv, params, state, outcome: TrialOutcome, t, action_
     """
     cfg = env.cfg
     active = ~outcome.success & ~outcome.fell
-    s2, tr = env.physics_step(state, evaluation_action(params, state, t, action_noise))
+    command = evaluation_action(params, state, t, action_noise) if act is None else act(params, state, t)
+    s2, tr = env.physics_step(state, command)
     step_len = jnp.linalg.norm(s2.data.qpos[:2] - state.data.qpos[:2])
     fell = active & (tr.metrics["fell"] > 0) if "fell" in tr.metrics else jnp.zeros_like(active)
     newly = active & ~fell & (tr.metrics["goal_dist"] < cfg.d_sigma)
@@ -101,14 +103,14 @@ def trial_step(env: BaseNavEnv, params, state, outcome: TrialOutcome, t, action_
     return s2, outcome, tr
 
 
-def seed_rollout(cfg: TrainConfig, horizon_s: float, record=None, action_noise: float = 0.0):
+def seed_rollout(cfg: TrainConfig, horizon_s: float, record=None, action_noise: float = 0.0, act=None):
     """``one_seed(params, scenes_N, trials_N, key) -> (TrialOutcome (N,), final states, log)``:
     the N trials of one evaluation seed, unjitted. ``record(state) -> pytree`` is kept after
-    every control step (log leaves (T, ...)); None keeps nothing (log None). ``action_noise``:
-    see ``evaluation_action``."""
+    every control step (log leaves (T, ...)); None keeps nothing (log None). ``action_noise``
+    and ``act``: see ``trial_step``."""
     env = make_env(cfg.env)
     n_steps = int(round(horizon_s / cfg.env.dt))
-    step_all = jax.vmap(functools.partial(trial_step, env, action_noise=action_noise), in_axes=(None, 0, 0, None))
+    step_all = jax.vmap(functools.partial(trial_step, env, action_noise=action_noise, act=act), in_axes=(None, 0, 0, None))
 
     def one_seed(params, scenes, trials, key):
         n = trials.goal.shape[0]
