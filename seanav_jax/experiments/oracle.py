@@ -36,7 +36,9 @@ from seanav_jax.io.provenance import provenance
 class OracleConfig:
     """The path follower's settings.
 
-    cells: grid cells per side over the arena (10 m arenas: 128 cells of 7.8 cm).
+    cells: grid cells per side over the arena (10 m arenas: 200 cells of 5 cm, the resolution of
+      the arenas' own reachability check, ``occupancy.sample_reachable_trials``; coarser grids
+      close some of the passages that check found open).
     radius: m, the disc whose centre may use a cell (0.3 m, the arenas' reachability disc).
     clearance: m, cells closer than this to an obstacle cost up to 3 times as much
       (``path_guide.clearance_weight``), so the path keeps off the corners that the
@@ -45,7 +47,7 @@ class OracleConfig:
     yaw_gain: 1/s, yaw-rate command per rad of heading error (clipped to the command box).
     """
 
-    cells: int = 128
+    cells: int = 200
     radius: float = 0.3
     clearance: float = 0.6
     speed: float = 1.0
