@@ -347,12 +347,23 @@ class PPOConfig:
     adam_b2: float = 0.999
     adam_eps: float = 1e-8
     reward_scale: float = 1.0
+    # Beyond the paper, off by default: a teacher term in the loss, teacher_coef x the mean over
+    # the minibatch of |policy mean - teacher command|^2, where the teacher is the privileged path
+    # follower (envs/path_follower.py, the oracle's controller) on the same rollout states: DAgger
+    # without a separate data set. It follows the training room's distance-to-goal field, which
+    # rooms carry with env.reward.guide_path=true (required; base tier), at teacher_speed m/s.
+    # The policy still observes only rays, goal and proprioception.
+    teacher_coef: float = 0.0
+    teacher_speed: float = 1.0  # m/s, the oracle's default
     action_loss: ActionLossConfig = field(default_factory=ActionLossConfig)
     network: NetworkConfig = field(default_factory=NetworkConfig)
 
     def __post_init__(self):
         if self.lr_schedule not in LR_SCHEDULES:
             raise ValueError(f"lr_schedule={self.lr_schedule!r}; valid: {', '.join(LR_SCHEDULES)}")
+        if self.teacher_coef < 0.0 or self.teacher_speed <= 0.0:
+            raise ValueError(f"teacher_coef={self.teacher_coef}, teacher_speed={self.teacher_speed} m/s; "
+                             "valid: teacher_coef >= 0 (0: off), teacher_speed > 0")
 
 
 @dataclass(frozen=True)

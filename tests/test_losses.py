@@ -204,3 +204,35 @@ def test_action_losses_enter_total_and_ablate_to_zero():
     np.testing.assert_allclose(total_skip, total_off, rtol=1e-6)
     g_skip = jax.jit(jax.grad(lambda prm: ppo_loss(prm, batch, key, skip)[0]))(params)
     jax.tree.map(lambda a, b: np.testing.assert_allclose(a, b, rtol=1e-5, atol=1e-7), g_skip, g_off)
+
+
+def test_teacher_term_by_hand_enters_total_and_pulls_the_mean():
+    key = jax.random.PRNGKey(8)
+    params = _params(key)
+    batch = _batch(key, params)
+    # a teacher that commands one velocity everywhere: reachable by the network's output bias
+    teacher = jnp.broadcast_to(jnp.array([1.0, -0.5, 0.3], jnp.float32), batch.action.shape)
+    batch = batch._replace(teacher=teacher)
+    off = PPOConfig(network=SMALL)
+    on = dataclasses.replace(off, teacher_coef=0.5)
+    total_off, p_off = jit_loss(off)(params, batch, key)
+    total_on, p_on = jit_loss(on)(params, batch, key)
+    assert "teacher" not in p_off  # off: not computed, not logged
+    mean = np.asarray(networks.policy_mean(params, batch.obs), np.float64)
+    expected = np.mean(np.sum((mean - np.asarray(teacher, np.float64)) ** 2, axis=-1))
+    np.testing.assert_allclose(p_on["teacher"], expected, rtol=1e-5)
+    np.testing.assert_allclose(total_on, total_off + 0.5 * expected, rtol=1e-5)
+    # descending the total with a strong teacher term moves the mean towards the teacher
+    strong = dataclasses.replace(off, teacher_coef=10.0)
+    grad = jax.jit(jax.grad(lambda prm: ppo_loss(prm, batch, key, strong)[0]))
+    stepped = params
+    for _ in range(20):
+        stepped = jax.tree.map(lambda p, g: p - 1e-3 * g, stepped, grad(stepped))
+    assert float(jit_loss(strong)(stepped, batch, key)[1]["teacher"]) < 0.5 * expected
+
+
+def test_teacher_settings_are_checked():
+    with pytest.raises(ValueError, match="teacher_coef"):
+        PPOConfig(teacher_coef=-1.0)
+    with pytest.raises(ValueError, match="teacher_speed"):
+        PPOConfig(teacher_speed=0.0)

@@ -25,7 +25,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from seanav_jax.config import TrainConfig, replace
-from seanav_jax.envs import flood, path_guide, sensors
+from seanav_jax.envs import flood, path_follower, path_guide
 from seanav_jax.envs.scenes import ARENA_GAP
 from seanav_jax.envs.types import Scene, Trial
 from seanav_jax.experiments.cli import ArgumentParser, fail, parse_list
@@ -51,7 +51,7 @@ class OracleConfig:
     radius: float = 0.3
     clearance: float = 0.6
     speed: float = 1.0
-    yaw_gain: float = 2.0
+    yaw_gain: float = path_follower.YAW_GAIN
 
     def __post_init__(self):
         if self.cells < 8:
@@ -83,21 +83,9 @@ def with_fields(scenes: Scene, trials: Trial, ocfg: OracleConfig) -> Trial:
 
 
 def follow_command(state, ocfg: OracleConfig, cmd_low, cmd_high) -> jax.Array:
-    """(3,) body-frame command (vx, vy m/s, yaw rate rad/s) of one env state (unbatched) whose
-    ``path`` holds the trial's ``goal_field``: a velocity along the path direction and a yaw
-    rate turning the trunk towards it, clipped to the command box. The speed is ``ocfg.speed``
-    times cos^2 of the heading error (0 beyond 90 degrees): the long trunk turns to the path
-    before it moves, with fewer corner contacts than moving sideways while it turns."""
-    qpos = state.data.qpos
-    pos, yaw = qpos[:2], qpos[2]
-    origin = state.scene.origin
-    direction = path_guide.path_direction(state.path, state.scene.half_size[0], pos - origin, state.goal - pos)
-    unit = direction / jnp.maximum(jnp.linalg.norm(direction), 1e-6)
-    err = jnp.arctan2(unit[1], unit[0]) - yaw
-    err = jnp.arctan2(jnp.sin(err), jnp.cos(err))
-    v_body = sensors.world_to_body(ocfg.speed * jnp.clip(jnp.cos(err), 0.0, 1.0) ** 2 * unit, yaw)
-    command = jnp.concatenate([v_body, (ocfg.yaw_gain * err)[None]])
-    return jnp.clip(command, jnp.asarray(cmd_low), jnp.asarray(cmd_high))
+    """(3,) body-frame command of one env state whose ``path`` holds the trial's ``goal_field``:
+    ``path_follower.follow_command`` at the oracle's speed and yaw gain."""
+    return path_follower.follow_command(state, ocfg.speed, cmd_low, cmd_high, ocfg.yaw_gain)
 
 
 def oracle_env_config(cfg: TrainConfig, ocfg: OracleConfig) -> TrainConfig:

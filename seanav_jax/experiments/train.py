@@ -116,7 +116,9 @@ def resolve_config(args) -> tuple[TrainConfig, str]:
         cfg = with_tier(cfg, args.tier, args.loco_policy)
     except ValueError as e:
         fail(str(e))
-    problem = size_problem(cfg)
+    from seanav_jax.ppo.train import teacher_problem
+
+    problem = size_problem(cfg) or teacher_problem(cfg)
     if problem:
         fail(problem)
     return cfg, preset

@@ -29,6 +29,13 @@ class PPOBatch(NamedTuple):
     value: jax.Array
     advantage: jax.Array
     ret: jax.Array
+    teacher: jax.Array | None = None  # (B, A) the teacher's command at s_t (ppo.teacher_coef > 0), else None
+
+
+def teacher_loss(mean: jax.Array, teacher: jax.Array) -> jax.Array:
+    """Mean over the batch of the squared distance |mean - teacher|^2 between the policy's mean
+    command and the teacher's, both (B, A) in the command's units -> scalar."""
+    return jnp.mean(jnp.sum(jnp.square(mean - teacher), axis=-1))
 
 
 def velocity_regularization(
@@ -131,8 +138,10 @@ def ppo_loss(params, batch: PPOBatch, key, ppo_cfg: PPOConfig, axis_name: str | 
     gradient and reported, so ablations log how large it grows, unless
     ``action_loss.compute_disabled`` is False: then it is not computed and reported as 0).
     approx_kl: mean((r - 1) - log r), Schulman's k3 estimator; clip_frac: share of |r - 1| > clip_eps.
+    With ``ppo_cfg.teacher_coef`` > 0 the total adds teacher_coef x ``teacher_loss`` of the mean
+    and ``batch.teacher``.
     Returns (total, pieces) with pieces = policy, value, entropy, l_reg, l_smth, approx_kl,
-    clip_frac, total (all scalars).
+    clip_frac, total (all scalars), and teacher when the teacher term is on.
     axis_name: inside ``jax.shard_map`` over that mesh axis, ``batch`` is this device's equal
     share of the minibatch. The advantages are normalised with the whole minibatch's mean and
     std (lax.pmean), Eq. 4's u is this share's slice of the whole draw, and the loss and pieces
@@ -169,6 +178,10 @@ def ppo_loss(params, batch: PPOBatch, key, ppo_cfg: PPOConfig, axis_name: str | 
     else:
         l_smth = jax.lax.stop_gradient(l_smth)
 
+    if ppo_cfg.teacher_coef:
+        l_teacher = teacher_loss(mean, batch.teacher)
+        total = total + ppo_cfg.teacher_coef * l_teacher
+
     pieces = {
         "policy": policy,
         "value": value_loss,
@@ -179,4 +192,6 @@ def ppo_loss(params, batch: PPOBatch, key, ppo_cfg: PPOConfig, axis_name: str | 
         "clip_frac": jnp.mean((jnp.abs(ratio - 1.0) > eps).astype(jnp.float32)),
         "total": total,
     }
+    if ppo_cfg.teacher_coef:
+        pieces["teacher"] = l_teacher
     return total, pieces

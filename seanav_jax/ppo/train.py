@@ -70,6 +70,7 @@ from jax import lax
 from jax.sharding import PartitionSpec as P
 
 from seanav_jax.config import TrainConfig
+from seanav_jax.envs import path_follower
 from seanav_jax.envs.types import Observation
 from seanav_jax.ppo import networks, sharding
 from seanav_jax.ppo.adam import AdamState, adam_init, adam_update, clip_by_global_norm, kl_adaptive_lr, linear_schedule
@@ -111,6 +112,7 @@ class Rollout(NamedTuple):
     truncated: jax.Array
     terms: dict
     metrics: dict
+    teacher: jax.Array | None = None  # (T, N, A) the teacher's command at obs (ppo.teacher_coef > 0)
 
 
 class Trainer(NamedTuple):
@@ -174,6 +176,17 @@ def first_nonzero(codes: jax.Array) -> jax.Array:
     return flat[jnp.argmax(flat != 0)]
 
 
+def teacher_problem(cfg: TrainConfig) -> str | None:
+    """A one-line complaint when ``ppo.teacher_coef`` > 0 cannot run (the teacher follows the
+    training rooms' distance-to-goal field, a base-tier option), else None."""
+    if not cfg.ppo.teacher_coef:
+        return None
+    if cfg.env.tier != "base" or not cfg.env.reward.guide_path:
+        return ("ppo.teacher_coef > 0 needs the base tier and env.reward.guide_path=true "
+                "(the teacher follows the training rooms' distance-to-goal field)")
+    return None
+
+
 def make_train(cfg: TrainConfig, env, *, max_traces: int | None = None) -> Trainer:
     """Build the training program for ``cfg`` and ``env``.
 
@@ -186,7 +199,7 @@ def make_train(cfg: TrainConfig, env, *, max_traces: int | None = None) -> Train
     if batch_size % ppo.num_minibatches:
         raise ValueError(f"num_envs*unroll={batch_size} is not divisible by num_minibatches={ppo.num_minibatches}")
     mb_size = batch_size // ppo.num_minibatches
-    problem = sharding.devices_problem(cfg)
+    problem = sharding.devices_problem(cfg) or teacher_problem(cfg)
     if problem:
         raise ValueError(problem)
     n_dev = sharding.resolved_devices(sharding.devices_of(cfg))
@@ -197,6 +210,10 @@ def make_train(cfg: TrainConfig, env, *, max_traces: int | None = None) -> Train
     num_updates = num_updates_of(cfg)
     v_reset = jax.vmap(env.reset)
     v_step = jax.vmap(env.step)
+    v_teacher = None
+    if ppo.teacher_coef:
+        servo = cfg.env.servo
+        v_teacher = jax.vmap(lambda s: path_follower.follow_command(s, ppo.teacher_speed, servo.cmd_low, servo.cmd_high))
 
     def init(key, params=None) -> TrainState:
         k_params, k_env, k_state = jax.random.split(key, 3)  # the same split with params given
@@ -225,11 +242,13 @@ def make_train(cfg: TrainConfig, env, *, max_traces: int | None = None) -> Train
 
         def env_step(state, eps):
             obs = state.obs
+            teacher = None if v_teacher is None else v_teacher(state)
             action, logp = networks.action_from_noise(params, obs, eps)
             state, tr = v_step(state, action)
             return state, Rollout(
                 obs=obs, next_obs=tr.next_obs, action=action, log_prob=logp, reward=tr.reward,
                 terminated=tr.terminated, truncated=tr.truncated, terms=tr.terms, metrics=tr.metrics,
+                teacher=teacher,
             )
 
         return lax.scan(env_step, env_state, noise)
@@ -294,11 +313,11 @@ def make_train(cfg: TrainConfig, env, *, max_traces: int | None = None) -> Train
         )
         data = PPOBatch(
             obs=ro.obs, next_obs=ro.next_obs, action=ro.action, log_prob=ro.log_prob,
-            value=values, advantage=advantages, ret=returns,
+            value=values, advantage=advantages, ret=returns, teacher=ro.teacher,
         )
         if axis:  # every device gets the whole rollout, in the single-device layout (T, num_envs, ...)
             data = sharding.gather_envs(data)
-            ro = sharding.gather_envs(ro._replace(obs=None, next_obs=None, action=None, log_prob=None))
+            ro = sharding.gather_envs(ro._replace(obs=None, next_obs=None, action=None, log_prob=None, teacher=None))
             values, returns = data.value, data.ret
         data = jax.tree.map(lambda x: x.reshape((batch_size,) + x.shape[2:]), data)
 
@@ -306,6 +325,8 @@ def make_train(cfg: TrainConfig, env, *, max_traces: int | None = None) -> Train
         params, opt_state, lr, stats = sgd_epochs(ts.params, ts.opt_state, lr, data, k_sgd)
 
         metrics = {f"loss/{k}": stats[k] for k in ("policy", "value", "entropy", "l_reg", "l_smth", "total")}
+        if ppo.teacher_coef:
+            metrics["loss/teacher"] = stats["teacher"]
         metrics.update({
             "ppo/approx_kl": stats["approx_kl"],
             "ppo/clip_frac": stats["clip_frac"],
