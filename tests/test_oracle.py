@@ -87,13 +87,13 @@ def test_follower_goes_round_the_wall_where_the_straight_line_stays_stuck():
     scenes = jax.tree.map(lambda x: jnp.broadcast_to(x, (1, 2) + x.shape), scene)
     start = jnp.array([[[-2.0, -2.5, math.pi / 2]] * 2])
     trials = Trial(start, jnp.broadcast_to(goal, (1, 2, 2)), None)
-    outcome, planned = oracle.oracle_outcomes(cfg, OCFG, scenes, trials, horizon_s=20.0)
+    outcome, planned = oracle.make_oracle_runner(cfg, OCFG, horizon_s=20.0)(scenes, trials)
     assert planned.tolist() == [[True, True]]
     assert outcome.success.tolist() == [[True, True]]  # same trial twice: same outcome
     assert 11.0 < float(outcome.path_length[0, 0]) < 16.0  # the ~11 m detour, not the 5 m line
     # the same follower without the field drives the straight line into the wall
     blind = oracle.OracleConfig(cells=64, radius=100.0)  # no cell fits the disc: the field is all inf
-    outcome, planned = oracle.oracle_outcomes(cfg, blind, scenes, trials, horizon_s=20.0)
+    outcome, planned = oracle.make_oracle_runner(cfg, blind, horizon_s=20.0)(scenes, trials)
     assert planned.tolist() == [[False, False]]
     assert outcome.success.tolist() == [[False, False]]
     assert float(outcome.path_length[0, 0]) < 4.0

@@ -232,6 +232,19 @@ def difficulty_suites(difficulty: str, trials: int, seeds: int, scene_cfg,
     return scenes, trials_, stats
 
 
+def suites_or_fail(names, trials: int, seeds: int, scene_cfg, arena_gap: float = ARENA_GAP,
+                   traps: int | None = None) -> dict:
+    """Difficulty name -> ``difficulty_suites``, for a CLI: arenas that miss their coverage are a
+    one-line error (exit 2)."""
+    suites = {}
+    for d in names:
+        try:
+            suites[d] = difficulty_suites(d, trials, seeds, scene_cfg, arena_gap, traps)
+        except ValueError as e:
+            fail(str(e))
+    return suites
+
+
 def file_suites(path: str, trials: int, seeds: int, scene_cfg) -> tuple[str, Scene, Trial, dict]:
     """A scene file's arena (JSON or a mesh) repeated for each trial: its own trials (cycled to
     ``trials``) or reachable pairs sampled per seed. A mesh's stats include ``mesh_fit``."""
@@ -399,12 +412,7 @@ def main(argv=None) -> int:
         print(f"note: {args.policy} was trained on the {trained_tier} tier; evaluating it on the {cfg.env.tier} tier "
               "(same observation and action shapes)")
     t0 = time.time()
-    suites = {}
-    for d in names:
-        try:
-            suites[d] = difficulty_suites(d, args.trials, args.seeds, cfg.env.scene, args.arena_gap, args.traps)
-        except ValueError as e:
-            fail(str(e))
+    suites = suites_or_fail(names, args.trials, args.seeds, cfg.env.scene, args.arena_gap, args.traps)
     for path in args.scene:
         try:
             name, scenes, trials, stats = file_suites(path, args.trials, args.seeds, cfg.env.scene)

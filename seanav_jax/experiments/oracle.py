@@ -2,12 +2,12 @@
 
     python -m seanav_jax.experiments.oracle --difficulty easy,medium,hard --seeds 3 --json OUT
 
-The policy sees 11-61 rays and the goal vector. This controller sees the whole arena and its
+A policy sees its rays and the goal vector. This controller sees the whole arena and its
 own pose: each trial plans once, a clearance-weighted shortest-path field to the goal on a
 grid (``path_guide.distance_to_goal`` over the free cells for a disc of ``--radius`` m), and
-at every control step it commands a body-frame velocity of ``--speed`` m/s towards the cell
-of least distance around it (``path_guide.path_direction``, the r_guide reward's direction),
-turning to face the same way. The trials are ``evaluate``'s: the same arenas, starts, goals,
+at every control step it commands a body-frame velocity of up to ``--speed`` m/s towards the
+cell of least distance around it (``path_guide.path_direction``, the r_guide reward's
+direction), turning to face the same way (``envs/path_follower.py``). The trials are ``evaluate``'s: the same arenas, starts, goals,
 command noise, friction and mass draws, 20 s horizon, success and collision rules. So its
 SR says how many trials a robot that knows the map completes under these dynamics, and what
 remains of the gap between a policy and the paper's row is the policy's, not the arenas'.
@@ -94,20 +94,24 @@ def oracle_env_config(cfg: TrainConfig, ocfg: OracleConfig) -> TrainConfig:
     return replace(cfg, **{"env.reward.guide_path": True, "env.scene.reach_cells": ocfg.cells})
 
 
-def oracle_outcomes(cfg: TrainConfig, ocfg: OracleConfig, scenes: Scene, trials: Trial, seed: int = 0,
-                    horizon_s: float = 20.0):
-    """(TrialOutcome (S, N), planned (S, N) bool) of the path follower on trials with leaves
-    (S, N, ...); planned: the plan found a path from the start's cell."""
+def make_oracle_runner(cfg: TrainConfig, ocfg: OracleConfig, horizon_s: float = 20.0):
+    """``run(scenes, trials, seed=0) -> (TrialOutcome (S, N), planned (S, N) bool)``: the path
+    follower on trials with leaves (S, N, ...), compiled once for all calls of one shape;
+    planned: the plan found a path from the start's cell."""
     from seanav_jax.experiments.evaluate import seed_rollout
 
     cfg = oracle_env_config(cfg, ocfg)
     servo = cfg.env.servo
     act = lambda _params, state, _t: follow_command(state, ocfg, servo.cmd_low, servo.cmd_high)
     one_seed = seed_rollout(cfg, horizon_s, act=act)
-    run = jax.jit(jax.vmap(lambda sc, tr, k: one_seed(None, sc, tr, k)[0]))
-    trials = with_fields(scenes, trials, ocfg)
-    keys = jax.random.split(jax.random.PRNGKey(seed), trials.goal.shape[0])
-    return jax.device_get(run(scenes, trials, keys)), np.isfinite(_start_cost(trials, scenes, ocfg))
+    rollout = jax.jit(jax.vmap(lambda sc, tr, k: one_seed(None, sc, tr, k)[0]))
+
+    def run(scenes: Scene, trials: Trial, seed: int = 0):
+        trials = with_fields(scenes, trials, ocfg)
+        keys = jax.random.split(jax.random.PRNGKey(seed), trials.goal.shape[0])
+        return jax.device_get(rollout(scenes, trials, keys)), np.isfinite(_start_cost(trials, scenes, ocfg))
+
+    return run
 
 
 def joint_counts(policy_success: np.ndarray, oracle_success: np.ndarray) -> dict:
@@ -126,16 +130,17 @@ def evaluate_oracle(cfg: TrainConfig, ocfg: OracleConfig, suites: dict, seed: in
     runner, adding its summary and ``joint_counts``."""
     from seanav_jax.experiments.evaluate import make_trial_runner, summarize
 
+    oracle_run = make_oracle_runner(cfg, ocfg, horizon_s)
+    policy_run = None if policy is None else make_trial_runner(cfg, horizon_s)
     results = {}
     for name, (scenes, trials, stats) in suites.items():
-        outcome, planned = oracle_outcomes(cfg, ocfg, scenes, trials, seed, horizon_s)
+        outcome, planned = oracle_run(scenes, trials, seed)
         results[name] = {**summarize(outcome), "planned": round(100.0 * float(planned.mean()), 2),
                          "scene_stats": stats}
         if policy is not None:
             s = trials.goal.shape[0]
             p = jax.tree.map(lambda x: x[jnp.arange(s) % jax.tree.leaves(policy)[0].shape[0]], policy)
-            run = make_trial_runner(cfg, horizon_s)
-            mine = jax.device_get(run(p, scenes, trials, jax.random.split(jax.random.PRNGKey(seed), s)))
+            mine = jax.device_get(policy_run(p, scenes, trials, jax.random.split(jax.random.PRNGKey(seed), s)))
             results[name]["policy"] = summarize(mine)
             results[name]["joint"] = joint_counts(mine.success, outcome.success)
     return results
@@ -183,7 +188,7 @@ def build_parser() -> ArgumentParser:
 
 
 def main(argv=None) -> int:
-    from seanav_jax.experiments.evaluate import (DIFFICULTY_NAMES, arena_gap_error, difficulty_suites, format_table,
+    from seanav_jax.experiments.evaluate import (DIFFICULTY_NAMES, arena_gap_error, format_table, suites_or_fail,
                                                  traps_error, with_collision_shape, with_randomization)
 
     args = build_parser().parse_args(argv)
@@ -208,12 +213,7 @@ def main(argv=None) -> int:
             fail(f"--policy {args.policy} was trained on the {cfg.env.tier} tier; the oracle drives the base tier")
     cfg = with_randomization(with_collision_shape(cfg, args.collision_shape), args.randomization)
     t0 = time.time()
-    suites = {}
-    for d in names:
-        try:
-            suites[d] = difficulty_suites(d, args.trials, args.seeds, cfg.env.scene, args.arena_gap, args.traps)
-        except ValueError as e:
-            fail(str(e))
+    suites = suites_or_fail(names, args.trials, args.seeds, cfg.env.scene, args.arena_gap, args.traps)
     results = evaluate_oracle(cfg, ocfg, suites, seed=args.seed, horizon_s=args.horizon, policy=params)
     results["provenance"] = provenance(time.time() - t0, controller="oracle path follower", seed=args.seed,
                                        policy=args.policy,
