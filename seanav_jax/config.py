@@ -211,6 +211,12 @@ class SceneConfig:
     # so that goals are reachable, as the evaluation arenas' are. Without it 22 % of the
     # default rooms' goals could not be reached, and those episodes ran the whole 60 s.
     goal_reachable: bool = True
+    # Where the start's component holds no clear cell min_goal_distance away, the goal above
+    # falls back to a candidate point, which may lie in another component: 12 % of the fan
+    # preset's rooms with 2 m goals and 33 % with its 5 m goals (README, 'Unreachable training
+    # goals'). True: the component's farthest clear cell instead, always reachable but nearer.
+    # False keeps the rooms every shipped policy trained on.
+    reachable_fallback: bool = False
     reach_cells: int = 64  # cells per side: 0.09-0.16 m for 6-10 m rooms
     reach_radius: float = 0.3  # m, as occupancy.sample_reachable_trials
     # Beyond the paper (envs/curriculum.py): each env's rooms come from one density row, one

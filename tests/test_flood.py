@@ -1,11 +1,13 @@
 """JAX free-space components against scipy's labelling, and training rooms whose goals are reachable."""
+import dataclasses
+
 import jax
 import jax.numpy as jnp
 import numpy as np
 from scipy import ndimage
 
-from seanav_jax.config import SceneConfig
-from seanav_jax.envs import flood, scenes
+from seanav_jax.config import PRESETS, SceneConfig
+from seanav_jax.envs import flood, path_guide, scenes
 from seanav_jax.envs.occupancy import reachable
 
 _labels = jax.jit(flood.component_labels, static_argnums=1)
@@ -63,6 +65,26 @@ def test_training_goals_are_reachable():
     ok = [reachable(jax.tree.map(lambda x: x[i], rooms).obstacles, rooms.half_size[i], trials.start[i, :2],
                     trials.goal[i], radius=0.3, resolution=0.05) for i in range(64)]
     assert np.mean(ok) >= 0.94  # the scene-file reachability, at 0.05 m; 0.78 without goal_reachable
+
+
+def _component_reach(cfg: SceneConfig, n: int) -> np.ndarray:
+    """(n,) whether each training room's start and goal share a free component of the room's grid."""
+    def one(k):
+        scene, trial = scenes.training_room(k, cfg)
+        h, m = scene.half_size[0], cfg.reach_cells
+        grid = flood.free_space_grid(scene.obstacles, h, m, cfg.reach_radius)
+        s, g = path_guide.cell_index(trial.start[:2], h, m), path_guide.cell_index(trial.goal, h, m)
+        return grid.label[s[0], s[1]] == grid.label[g[0], g[1]]
+
+    return np.asarray(jax.jit(jax.vmap(one))(jax.random.split(jax.random.PRNGKey(0), n)))
+
+
+def test_reachable_fallback_keeps_far_goals_in_the_start_component():
+    # the fan preset's rooms: obstacles 5 cm apart and goals >= 5 m away; many rooms' largest
+    # component holds no cell that far, and the candidate point that stands in is often cut off
+    fan = PRESETS["fan"].env.scene
+    assert np.mean(_component_reach(fan, 48)) < 0.9
+    assert np.all(_component_reach(dataclasses.replace(fan, reachable_fallback=True), 48))
 
 
 def _rooms(n: int):

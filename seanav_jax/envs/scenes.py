@@ -234,8 +234,9 @@ def training_room(key: jax.Array, scene_cfg: SceneConfig = SceneConfig(), *, row
         grid = flood.free_space_grid(obstacles, h, scene_cfg.reach_cells, scene_cfg.reach_radius)
     if scene_cfg.goal_reachable:
         # Start: a uniform clear cell of the largest free component (no start sealed in a
-        # pocket); goal: a uniform clear cell of the same component far enough away. The
-        # candidate points above stand in where there is no such cell.
+        # pocket); goal: a uniform clear cell of the same component far enough away. Where
+        # there is no such cell, the candidate point above stands in (which may be cut off),
+        # or with reachable_fallback the component's farthest clear cell.
         centers = grid.centers.reshape(-1, 2)
         inside = jnp.all(jnp.abs(centers) <= span, axis=-1)  # the free ring outside the walls is no floor
         clear = (grid.sdf >= clr).reshape(-1) & inside
@@ -249,7 +250,12 @@ def training_room(key: jax.Array, scene_cfg: SceneConfig = SceneConfig(), *, row
         g_cell = (clear & (label == label[i_s]) & has_start
                   & (jnp.linalg.norm(centers - start_xy, axis=-1) >= scene_cfg.min_goal_distance))
         i_g = jnp.argmax(jnp.where(g_cell, jax.random.uniform(k_g, clear.shape), -1.0))
-        goal = jnp.where(jnp.any(g_cell), centers[i_g], goal)
+        fallback = goal
+        if scene_cfg.reachable_fallback:  # the component's farthest clear cell, nearer than asked but reachable
+            same = clear & (label == label[i_s]) & has_start
+            i_far = jnp.argmax(jnp.where(same, jnp.linalg.norm(centers - start_xy, axis=-1), -1.0))
+            fallback = jnp.where(jnp.any(same), centers[i_far], goal)
+        goal = jnp.where(jnp.any(g_cell), centers[i_g], fallback)
     yaw0 = between((-math.pi, math.pi))
     assert pos[0] == n_u, (pos[0], n_u)
     path = None
