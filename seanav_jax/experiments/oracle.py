@@ -76,12 +76,6 @@ def goal_field(scene: Scene, goal: jax.Array, ocfg: OracleConfig) -> jax.Array:
     return dist.astype(jnp.float16)
 
 
-def with_fields(scenes: Scene, trials: Trial, ocfg: OracleConfig) -> Trial:
-    """``trials`` (leaves (S, N, ...)) with ``path`` set to each trial's ``goal_field``."""
-    field = jax.jit(jax.vmap(jax.vmap(lambda sc, g: goal_field(sc, g, ocfg))))(scenes, trials.goal)
-    return Trial(trials.start, trials.goal, field)
-
-
 def follow_command(state, ocfg: OracleConfig, cmd_low, cmd_high) -> jax.Array:
     """(3,) body-frame command of one env state whose ``path`` holds the trial's ``goal_field``:
     ``path_follower.follow_command`` at the oracle's speed and yaw gain."""
@@ -96,8 +90,9 @@ def oracle_env_config(cfg: TrainConfig, ocfg: OracleConfig) -> TrainConfig:
 
 def make_oracle_runner(cfg: TrainConfig, ocfg: OracleConfig, horizon_s: float = 20.0):
     """``run(scenes, trials, seed=0) -> (TrialOutcome (S, N), planned (S, N) bool)``: the path
-    follower on trials with leaves (S, N, ...), compiled once for all calls of one shape;
-    planned: the plan found a path from the start's cell."""
+    follower on trials with leaves (S, N, ...), each trial's ``goal_field`` planned first; the
+    plan and the rollout compile once for all calls of one shape; planned: the plan found a
+    path from the start's cell."""
     from seanav_jax.experiments.evaluate import seed_rollout
 
     cfg = oracle_env_config(cfg, ocfg)
@@ -105,9 +100,10 @@ def make_oracle_runner(cfg: TrainConfig, ocfg: OracleConfig, horizon_s: float = 
     act = lambda _params, state, _t: follow_command(state, ocfg, servo.cmd_low, servo.cmd_high)
     one_seed = seed_rollout(cfg, horizon_s, act=act)
     rollout = jax.jit(jax.vmap(lambda sc, tr, k: one_seed(None, sc, tr, k)[0]))
+    fields = jax.jit(jax.vmap(jax.vmap(lambda sc, g: goal_field(sc, g, ocfg))))  # (S, N, cells, cells)
 
     def run(scenes: Scene, trials: Trial, seed: int = 0):
-        trials = with_fields(scenes, trials, ocfg)
+        trials = Trial(trials.start, trials.goal, fields(scenes, trials.goal))
         keys = jax.random.split(jax.random.PRNGKey(seed), trials.goal.shape[0])
         return jax.device_get(rollout(scenes, trials, keys)), np.isfinite(_start_cost(trials, scenes, ocfg))
 
