@@ -200,6 +200,13 @@ class SceneConfig:
     room_size: tuple[float, float] = (6.0, 10.0)  # m, side of the smallest / largest room
     coverage: tuple[float, float] = (0.02, 0.24)  # fraction of the floor, sparsest / densest row
     trap_min_coverage: float = 0.08  # rooms at least this dense also get concave wall traps
+    # OPEN: the training rooms' obstacles: box sides (m), pillar radii (m) and the share of boxes.
+    # The evaluation arenas draw larger ones (scenes.eval_arena: 0.5-1.3 m boxes, 0.15-0.35 m
+    # pillars, 75 % boxes); at the same coverage the smaller ones leave more 5 cm gaps, and the
+    # fan preset's densest rooms fall apart into pockets (README, 'Detours in training').
+    box_side: tuple[float, float] = (0.3, 1.0)
+    pillar_radius: tuple[float, float] = (0.1, 0.3)
+    box_fraction: float = 0.6
     # OPEN: training obstacles may overlap (< 0, clusters and wide open floor) or keep this gap
     # (m) from each other and the traps, placed one by one as the evaluation arenas' are
     # (scenes._separated_obstacles): a floor of evenly spread obstacles and narrow gaps.
@@ -217,6 +224,17 @@ class SceneConfig:
     # goals'). True: the component's farthest clear cell instead, always reachable but nearer.
     # False keeps the rooms every shipped policy trained on.
     reachable_fallback: bool = False
+    # Beyond the paper: a share of training goals that need a detour. The hard evaluation arenas
+    # ask for a path at least 1.1x the straight line in 64 % of trials and 1.3x in 30 %; the
+    # fan preset's rooms in 28 % and 11 % (README, 'Detours in training'). With share > 0,
+    # that share of episodes (a per-episode draw) takes its goal uniformly among the start
+    # component's clear cells detour_goal_distance m away whose shortest path from the start (a
+    # reach_radius m disc on the reach grid, 8-connected: up to 8 % over the straight line in the
+    # open) is >= detour_goal_min x the straight distance, or, where none is, the one of largest
+    # ratio. The densest rooms rarely hold a cell min_goal_distance away, hence a distance of its own.
+    detour_goal_share: float = 0.0
+    detour_goal_min: float = 1.3
+    detour_goal_distance: float = 2.0  # m
     reach_cells: int = 64  # cells per side: 0.09-0.16 m for 6-10 m rooms
     reach_radius: float = 0.3  # m, as occupancy.sample_reachable_trials
     # Beyond the paper (envs/curriculum.py): each env's rooms come from one density row, one
@@ -225,6 +243,22 @@ class SceneConfig:
     # uniform in the curriculum_start_rows sparsest rows. False: rows drawn uniformly.
     curriculum: bool = False
     curriculum_start_rows: int = 3
+
+    def __post_init__(self):
+        for name in ("box_side", "pillar_radius"):
+            lo, hi = getattr(self, name)
+            if not 0.0 < lo <= hi:
+                raise ValueError(f"{name}={getattr(self, name)!r} m; valid: 0 < low <= high")
+        if not 0.0 <= self.box_fraction <= 1.0:
+            raise ValueError(f"box_fraction={self.box_fraction!r}; valid: 0..1")
+        if not 0.0 <= self.detour_goal_share <= 1.0:
+            raise ValueError(f"detour_goal_share={self.detour_goal_share!r}; valid: 0..1")
+        if self.detour_goal_min < 1.0:
+            raise ValueError(f"detour_goal_min={self.detour_goal_min!r} (path / straight distance); valid: >= 1")
+        if self.detour_goal_distance < 0.0:
+            raise ValueError(f"detour_goal_distance={self.detour_goal_distance!r} m; valid: >= 0")
+        if self.detour_goal_share > 0.0 and not self.goal_reachable:
+            raise ValueError("detour_goal_share > 0 needs goal_reachable=true (detour goals are drawn in the start's free component)")
 
 
 @dataclass(frozen=True)

@@ -108,7 +108,6 @@ def _stack(trees):
 
 def training_room(key: jax.Array, scene_cfg: SceneConfig = SceneConfig(), *, row: jax.Array | None = None,
                   path_field: bool = False, path_clearance: float = 0.0, n_candidates: int = 32,
-                  box_side=(0.3, 1.0), pillar_radius=(0.1, 0.3), box_fraction: float = 0.6,
                   trap_segment=(1.0, 3.0), max_traps: int = 3, trap_thickness: float = 0.1) -> tuple[Scene, Trial]:
     """One training room and its trial, drawn in JAX (jittable, vmappable over ``key``).
 
@@ -117,7 +116,7 @@ def training_room(key: jax.Array, scene_cfg: SceneConfig = SceneConfig(), *, row
     coverage (``scene_cfg.coverage``, linear), the column the square room side
     (``scene_cfg.room_size``, linear). Rooms with coverage >= ``trap_min_coverage`` get
     1..max_traps U/L traps of 0.1 m wall segments 1-3 m long. Then K - 4 - 3 max_traps
-    candidate boxes (sides ``box_side`` m, random yaw; a share ``box_fraction``, raised in
+    candidate boxes (sides ``scene_cfg.box_side`` m, random yaw; a share ``box_fraction``, raised in
     rooms whose target the default mix could not reach) and pillars (radius
     ``pillar_radius`` m) are drawn, and the leading ones whose cumulative area (traps
     included) stays <= the target are switched on; they may overlap. Obstacles stay
@@ -128,6 +127,8 @@ def training_room(key: jax.Array, scene_cfg: SceneConfig = SceneConfig(), *, row
     ``min_goal_distance`` from the start. Otherwise, or where there is no such cell, they are
     the first of ``n_candidates`` uniform points with that clearance (and distance), else
     the one of largest clearance (the goal preferring points far enough from the start).
+    With ``detour_goal_share`` > 0 that share of goals is drawn among the component's clear cells
+    ``detour_goal_distance`` m away by its detour (``_detour_goal_cell``).
     With ``path_field`` the trial also carries the shortest-path distance from every cell of
     that grid to the goal (``Trial.path``, for ``reward.guide_path``), steps within
     ``path_clearance`` m of an obstacle costing more (``path_guide.clearance_weight``).
@@ -139,6 +140,7 @@ def training_room(key: jax.Array, scene_cfg: SceneConfig = SceneConfig(), *, row
     if n_free < 1:
         raise ValueError(f"max_obstacles={k} leaves no slot for obstacles beside 4 walls and {n_trap_slots} trap segments")
     f32 = jnp.float32
+    box_side, pillar_radius, box_fraction = scene_cfg.box_side, scene_cfg.pillar_radius, scene_cfg.box_fraction
     n_u = 3 + max_traps * 7 + n_free * 7 + 4 * n_candidates + 1
     key, k_goal = jax.random.split(key)
     if scene_cfg.obstacle_gap >= 0.0:
@@ -250,6 +252,10 @@ def training_room(key: jax.Array, scene_cfg: SceneConfig = SceneConfig(), *, row
         g_cell = (clear & (label == label[i_s]) & has_start
                   & (jnp.linalg.norm(centers - start_xy, axis=-1) >= scene_cfg.min_goal_distance))
         i_g = jnp.argmax(jnp.where(g_cell, jax.random.uniform(k_g, clear.shape), -1.0))
+        if scene_cfg.detour_goal_share > 0.0:
+            d_cell = (clear & (label == label[i_s]) & has_start
+                       & (jnp.linalg.norm(centers - start_xy, axis=-1) >= scene_cfg.detour_goal_distance))
+            i_g, g_cell = _detour_goal_cell(k_g, grid, h, start_xy, d_cell, g_cell, i_g, scene_cfg)
         fallback = goal
         if scene_cfg.reachable_fallback:  # the component's farthest clear cell, nearer than asked but reachable
             same = clear & (label == label[i_s]) & has_start
@@ -267,6 +273,27 @@ def training_room(key: jax.Array, scene_cfg: SceneConfig = SceneConfig(), *, row
     trial = Trial(start=jnp.concatenate([start_xy, yaw0[None]]).astype(f32), goal=goal.astype(f32), path=path)
     scene = Scene(obstacles=obstacles, half_size=half_size.astype(f32), origin=jnp.zeros(2, f32))
     return scene, trial
+
+
+def _detour_goal_cell(key: jax.Array, grid, h, start_xy: jax.Array, d_cell: jax.Array, g_cell: jax.Array,
+                      i_g: jax.Array, scene_cfg: SceneConfig) -> tuple[jax.Array, jax.Array]:
+    """The goal's flat cell index and whether a goal cell was found, (), (n*n,) bool.
+
+    With probability ``detour_goal_share`` (where ``d_cell`` (n*n,) bool, the start component's
+    clear cells ``detour_goal_distance`` m away, has any): a uniform cell of ``d_cell`` whose
+    shortest path from ``start_xy`` over ``grid.free`` is at least ``detour_goal_min`` x its
+    straight distance, or, where none is, the cell of ``d_cell`` with the largest such ratio.
+    Else ``i_g`` and ``g_cell`` unchanged."""
+    n = scene_cfg.reach_cells
+    k_pick, k_cell = jax.random.split(jax.random.fold_in(key, 1))
+    path = path_guide.distance_to_goal(grid.free, path_guide.cell_index(start_xy, h, n), 2.0 * h / n,
+                                       max_iters=4 * n).reshape(-1)
+    straight = jnp.linalg.norm(grid.centers.reshape(-1, 2) - start_xy, axis=-1)
+    ratio = jnp.where(d_cell, path / jnp.maximum(straight, 1e-6), 0.0)  # d_cell: path finite
+    detour = d_cell & (ratio >= scene_cfg.detour_goal_min)
+    score = jnp.where(detour, 1e3 + jax.random.uniform(k_cell, detour.shape), jnp.where(d_cell, ratio, -1.0))
+    take = jnp.any(d_cell) & (jax.random.uniform(k_pick) < scene_cfg.detour_goal_share)
+    return jnp.where(take, jnp.argmax(score), i_g), jnp.where(take, d_cell, g_cell)
 
 
 def _separated_obstacles(key: jax.Array, gap: float, n_slots: int, h, budget, p_box, box_side, pillar_radius,
