@@ -203,7 +203,8 @@ class SceneConfig:
     # OPEN: the training rooms' obstacles: box sides (m), pillar radii (m) and the share of boxes.
     # The evaluation arenas draw larger ones (scenes.eval_arena: 0.5-1.3 m boxes, 0.15-0.35 m
     # pillars, 75 % boxes); at the same coverage the smaller ones leave more 5 cm gaps, and the
-    # fan preset's densest rooms fall apart into pockets (README, 'Detours in training').
+    # fan preset's densest rooms hold few reachable cells far from the start (README, 'Detours
+    # in training').
     box_side: tuple[float, float] = (0.3, 1.0)
     pillar_radius: tuple[float, float] = (0.1, 0.3)
     box_fraction: float = 0.6
@@ -224,9 +225,10 @@ class SceneConfig:
     # goals'). True: the component's farthest clear cell instead, always reachable but nearer.
     # False keeps the rooms every shipped policy trained on.
     reachable_fallback: bool = False
-    # Beyond the paper: a share of training goals that need a detour. The hard evaluation arenas
-    # ask for a path at least 1.1x the straight line in 64 % of trials and 1.3x in 30 %; the
-    # fan preset's rooms in 28 % and 11 % (README, 'Detours in training'). With share > 0,
+    # Beyond the paper: a share of training goals that need a detour. The hard evaluation trials
+    # ask for a path at least 1.1x the straight line in 64 % of trials and 1.3x in 27 %; the
+    # fan preset's rooms with reachable_fallback in 29 % and 11 % (README, 'Detours in
+    # training'; experiments/room_detours.py). With share > 0,
     # that share of episodes (a per-episode draw) takes its goal uniformly among the start
     # component's clear cells detour_goal_distance m away whose shortest path from the start (a
     # reach_radius m disc on the reach grid, 8-connected: up to 8 % over the straight line in the

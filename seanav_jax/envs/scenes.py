@@ -277,7 +277,7 @@ def training_room(key: jax.Array, scene_cfg: SceneConfig = SceneConfig(), *, row
 
 def _detour_goal_cell(key: jax.Array, grid, h, start_xy: jax.Array, d_cell: jax.Array, g_cell: jax.Array,
                       i_g: jax.Array, scene_cfg: SceneConfig) -> tuple[jax.Array, jax.Array]:
-    """The goal's flat cell index and whether a goal cell was found, (), (n*n,) bool.
+    """The goal's flat cell index () and the mask (n*n,) bool of the cells it was drawn from.
 
     With probability ``detour_goal_share`` (where ``d_cell`` (n*n,) bool, the start component's
     clear cells ``detour_goal_distance`` m away, has any): a uniform cell of ``d_cell`` whose
