@@ -37,7 +37,8 @@ def _pick(share, d_min, cells, i_g=0, key=0):
         d_cell[_flat(r, c)] = True
     cfg = SceneConfig(reach_cells=8, detour_goal_share=share, detour_goal_min=d_min)
     g_cell = jnp.zeros(64, bool).at[i_g].set(True)
-    i, found = scenes._detour_goal_cell(jax.random.PRNGKey(key), grid, 4.0, start, jnp.asarray(d_cell),
+    straight = jnp.linalg.norm(grid.centers.reshape(-1, 2) - start, axis=-1)
+    i, found = scenes._detour_goal_cell(jax.random.PRNGKey(key), grid, 4.0, start, straight, jnp.asarray(d_cell),
                                         g_cell, jnp.int32(i_g), cfg)
     return int(i), np.asarray(found)
 

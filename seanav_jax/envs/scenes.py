@@ -249,17 +249,16 @@ def training_room(key: jax.Array, scene_cfg: SceneConfig = SceneConfig(), *, row
         i_s = jnp.argmax(jnp.where(s_cell, jax.random.uniform(k_s, clear.shape), -1.0))
         has_start = jnp.any(s_cell)
         start_xy = jnp.where(has_start, centers[i_s], start_xy)
-        g_cell = (clear & (label == label[i_s]) & has_start
-                  & (jnp.linalg.norm(centers - start_xy, axis=-1) >= scene_cfg.min_goal_distance))
+        same = clear & (label == label[i_s]) & has_start  # clear cells of the start's component
+        dist = jnp.linalg.norm(centers - start_xy, axis=-1)
+        g_cell = same & (dist >= scene_cfg.min_goal_distance)
         i_g = jnp.argmax(jnp.where(g_cell, jax.random.uniform(k_g, clear.shape), -1.0))
         if scene_cfg.detour_goal_share > 0.0:
-            d_cell = (clear & (label == label[i_s]) & has_start
-                       & (jnp.linalg.norm(centers - start_xy, axis=-1) >= scene_cfg.detour_goal_distance))
-            i_g, g_cell = _detour_goal_cell(k_g, grid, h, start_xy, d_cell, g_cell, i_g, scene_cfg)
+            d_cell = same & (dist >= scene_cfg.detour_goal_distance)
+            i_g, g_cell = _detour_goal_cell(k_g, grid, h, start_xy, dist, d_cell, g_cell, i_g, scene_cfg)
         fallback = goal
         if scene_cfg.reachable_fallback:  # the component's farthest clear cell, nearer than asked but reachable
-            same = clear & (label == label[i_s]) & has_start
-            i_far = jnp.argmax(jnp.where(same, jnp.linalg.norm(centers - start_xy, axis=-1), -1.0))
+            i_far = jnp.argmax(jnp.where(same, dist, -1.0))
             fallback = jnp.where(jnp.any(same), centers[i_far], goal)
         goal = jnp.where(jnp.any(g_cell), centers[i_g], fallback)
     yaw0 = between((-math.pi, math.pi))
@@ -275,20 +274,19 @@ def training_room(key: jax.Array, scene_cfg: SceneConfig = SceneConfig(), *, row
     return scene, trial
 
 
-def _detour_goal_cell(key: jax.Array, grid, h, start_xy: jax.Array, d_cell: jax.Array, g_cell: jax.Array,
-                      i_g: jax.Array, scene_cfg: SceneConfig) -> tuple[jax.Array, jax.Array]:
+def _detour_goal_cell(key: jax.Array, grid, h, start_xy: jax.Array, straight: jax.Array, d_cell: jax.Array,
+                      g_cell: jax.Array, i_g: jax.Array, scene_cfg: SceneConfig) -> tuple[jax.Array, jax.Array]:
     """The goal's flat cell index () and the mask (n*n,) bool of the cells it was drawn from.
 
     With probability ``detour_goal_share`` (where ``d_cell`` (n*n,) bool, the start component's
     clear cells ``detour_goal_distance`` m away, has any): a uniform cell of ``d_cell`` whose
     shortest path from ``start_xy`` over ``grid.free`` is at least ``detour_goal_min`` x its
-    straight distance, or, where none is, the cell of ``d_cell`` with the largest such ratio.
-    Else ``i_g`` and ``g_cell`` unchanged."""
+    straight distance (``straight`` (n*n,) m), or, where none is, the cell of ``d_cell`` with the
+    largest such ratio. Else ``i_g`` and ``g_cell`` unchanged."""
     n = scene_cfg.reach_cells
     k_pick, k_cell = jax.random.split(jax.random.fold_in(key, 1))
     path = path_guide.distance_to_goal(grid.free, path_guide.cell_index(start_xy, h, n), 2.0 * h / n,
                                        max_iters=4 * n).reshape(-1)
-    straight = jnp.linalg.norm(grid.centers.reshape(-1, 2) - start_xy, axis=-1)
     ratio = jnp.where(d_cell, path / jnp.maximum(straight, 1e-6), 0.0)  # d_cell: path finite
     detour = d_cell & (ratio >= scene_cfg.detour_goal_min)
     score = jnp.where(detour, 1e3 + jax.random.uniform(k_cell, detour.shape), jnp.where(d_cell, ratio, -1.0))
