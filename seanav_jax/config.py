@@ -394,7 +394,8 @@ class PPOConfig:
     # follower (envs/path_follower.py, the oracle's controller) on the same rollout states: DAgger
     # without a separate data set. It follows the training room's distance-to-goal field, which
     # rooms carry with env.reward.guide_path=true (required; base tier), at teacher_speed m/s.
-    # The policy still observes only rays, goal and proprioception.
+    # The policy still observes only rays, goal and proprioception. Measured so far it hurts: at
+    # 0.1 from scratch hard SR fell from 84 to 74 (README, 'Reachable goals, the teacher ...').
     teacher_coef: float = 0.0
     teacher_speed: float = 1.0  # m/s, the oracle's default
     action_loss: ActionLossConfig = field(default_factory=ActionLossConfig)
