@@ -1,0 +1,66 @@
+"""scripts/device_piece.sh, the GPU pieces' wrapper, run here on the tiny preset: the packed run,
+the log's return code and the checkpoint parts that put the newest checkpoint back; and its
+usage errors (one line, exit 2, nothing written)."""
+import io
+import os
+import re
+import subprocess
+import sys
+import tarfile
+from pathlib import Path
+
+import pytest
+
+from seanav_jax.io.checkpoint import latest_checkpoint, verify_checkpoint
+
+ROOT = Path(__file__).resolve().parents[1]
+SCRIPT = ROOT / "scripts" / "device_piece.sh"
+UPDATES = 6  # tiny preset: 16 envs x 8 steps per update
+
+
+def _piece(tmp_path, *args, **env):
+    full = dict(os.environ, PATH=f"{Path(sys.executable).parent}:{os.environ['PATH']}",
+                PYTHONPATH=str(ROOT), WHEELS=str(tmp_path / "no_wheels"), **env)
+    return subprocess.run(["bash", str(SCRIPT), *args], cwd=tmp_path, env=full,
+                          capture_output=True, text=True, timeout=600)
+
+
+def test_piece_packs_the_run_and_its_newest_checkpoint(tmp_path):
+    out = tmp_path / "out"
+    out.mkdir()
+    proc = _piece(tmp_path, "tiny", "runs/tiny", "--preset", "tiny", "--steps", str(16 * 8 * UPDATES),
+                  "--no-eval", "--quiet", OUT=str(out), LIM="400")
+    log = (out / "tiny.log").read_text()
+    assert proc.returncode == 0, proc.stderr + log[-2000:]
+    assert re.search(r"^rc 0 after \d+ s$", log.splitlines()[-1]), log[-500:]
+    with tarfile.open(out / "tiny.tgz") as tgz:
+        names = tgz.getnames()
+    assert {"runs/tiny/config.json", "runs/tiny/policy.npz", "runs/tiny/metrics.csv"} <= set(names)
+    assert not any("checkpoints" in n for n in names)
+
+    parts = sorted(out.glob("tiny_ckpt.tar.part*"))
+    assert parts, sorted(p.name for p in out.iterdir())
+    newest = latest_checkpoint(tmp_path / "runs/tiny")
+    back = tmp_path / "back"
+    with tarfile.open(fileobj=io.BytesIO(b"".join(p.read_bytes() for p in parts))) as tar:
+        assert sorted(tar.getnames()) == [f"runs/tiny/checkpoints/{newest.stem}.json",
+                                          f"runs/tiny/checkpoints/{newest.name}"]
+        tar.extractall(back, filter="data")
+    restored = back / "runs/tiny/checkpoints" / newest.name
+    assert verify_checkpoint(restored) and restored.read_bytes() == newest.read_bytes()
+
+
+@pytest.mark.parametrize("args, env, needle", [
+    (["only_name"], {"LIM": "300"}, "needs NAME RUN_DIR"),
+    (["n", "runs/n"], {"LIM": "300", "OUT": "/nonexistent/out"}, "OUT must name an existing folder"),
+    (["n", "runs/n"], {"LIM": "soon"}, "LIM must be whole seconds >= 60; got 'soon'"),
+    (["n", "runs/n"], {"LIM": "30"}, "LIM must be whole seconds >= 60; got '30'"),
+    (["a b", "runs/n"], {"LIM": "300"}, "NAME must be letters"),
+])
+def test_piece_usage_errors(tmp_path, args, env, needle):
+    out = tmp_path / "out"
+    out.mkdir()
+    proc = _piece(tmp_path, *args, **{"OUT": str(out), **env})
+    assert proc.returncode == 2
+    assert len(proc.stderr.strip().splitlines()) == 1 and needle in proc.stderr, proc.stderr
+    assert list(out.iterdir()) == [] and not (tmp_path / "runs").exists()
