@@ -1,6 +1,6 @@
 """scripts/device_piece.sh, the GPU pieces' wrapper, run here on the tiny preset: the packed run,
-the log's return code and the checkpoint parts that put the newest checkpoint back; and its
-usage errors (one line, exit 2, nothing written)."""
+the log's return code and the checkpoint parts that put the newest checkpoint back; a run cut at
+LIM; and its usage errors (one line, exit 2, nothing written)."""
 import io
 import os
 import re
@@ -48,6 +48,21 @@ def test_piece_packs_the_run_and_its_newest_checkpoint(tmp_path):
         tar.extractall(back, filter="data")
     restored = back / "runs/tiny/checkpoints" / newest.name
     assert verify_checkpoint(restored) and restored.read_bytes() == newest.read_bytes()
+
+
+def test_piece_cut_at_its_limit_still_packs_the_run(tmp_path):
+    """A run longer than LIM is stopped by `timeout` (rc 124), and what it wrote comes back."""
+    out = tmp_path / "out"
+    out.mkdir()
+    proc = _piece(tmp_path, "long", "runs/long", "--preset", "tiny", "--steps", str(16 * 8 * 100000),
+                  "--no-eval", "--quiet", OUT=str(out), LIM="90", NOCKPT="1")
+    log = (out / "long.log").read_text()
+    assert proc.returncode == 124, proc.stderr + log[-2000:]
+    assert re.search(r"^rc 124 after \d+ s$", log.splitlines()[-1]), log[-500:]
+    with tarfile.open(out / "long.tgz") as tgz:
+        names = set(tgz.getnames())
+    assert {"runs/long/config.json", "runs/long/metrics.csv"} <= names, sorted(names)
+    assert not list(out.glob("long_ckpt.tar.part*")) and not list(out.glob("*.tmp"))
 
 
 @pytest.mark.parametrize("args, env, needle", [
