@@ -40,20 +40,22 @@ def detour_summary(ratios: np.ndarray, straight: np.ndarray) -> dict:
             "straight_m": round(float(np.mean(straight)), 3)}
 
 
+def pairs_detours(scene, trial) -> dict:
+    """``detour_summary`` of stacked scenes and trials (leading axis T)."""
+    scene, trial = jax.device_get((scene, trial))
+    straight = np.linalg.norm(np.asarray(trial.goal) - np.asarray(trial.start)[:, :2], axis=-1)
+    return detour_summary(detour_ratios(scene, trial), straight)
+
+
 def training_detours(scene_cfg, rooms: int, seed: int, row: int | None = None) -> dict:
     """``detour_summary`` of ``rooms`` training rooms drawn from PRNGKey(seed)."""
     draw = jax.jit(jax.vmap(lambda k: scenes.training_room(k, scene_cfg, row=row)))
-    rooms_, trials = jax.device_get(draw(jax.random.split(jax.random.PRNGKey(seed), rooms)))
-    straight = np.linalg.norm(np.asarray(trials.goal) - np.asarray(trials.start)[:, :2], axis=-1)
-    return detour_summary(detour_ratios(rooms_, trials), straight)
+    return pairs_detours(*draw(jax.random.split(jax.random.PRNGKey(seed), rooms)))
 
 
 def eval_detours(difficulty: str, trials: int, scene_cfg) -> dict:
     """``detour_summary`` of evaluate's first-seed trials of ``difficulty``."""
-    scene, trial = scenes.eval_suite(difficulty, trials, seed=1000, scene_cfg=scene_cfg)
-    scene, trial = jax.device_get(scene), jax.device_get(trial)
-    straight = np.linalg.norm(np.asarray(trial.goal) - np.asarray(trial.start)[:, :2], axis=-1)
-    return detour_summary(detour_ratios(scene, trial), straight)
+    return pairs_detours(*scenes.eval_suite(difficulty, trials, seed=1000, scene_cfg=scene_cfg))
 
 
 def table(results: dict) -> str:
