@@ -52,6 +52,38 @@ def test_scripted_policy_in_a_known_arena():
     assert 0.9 < res["avg_speed"] < 1.01
 
 
+def test_policy_seed_runs_one_training_seed_on_every_evaluation_seed():
+    from seanav_jax.experiments.evaluate import one_policy_seed
+
+    cfg = replace(PRESETS["tiny"], env=EnvConfig(randomization=QUIET))
+    scene, _, _ = load_scene({"arena": {"size": [12.0, 4.0]}, "obstacles": []}, cfg.env.scene)
+    # two evaluation seeds of one trial each: the goal 6 m straight ahead
+    scenes = jax.tree.map(lambda x: jnp.broadcast_to(x, (2, 1) + x.shape), scene)
+    suite = {"line": (scenes, Trial(jnp.array([[[-3.0, 0.0, 0.0]]] * 2), jnp.array([[[3.0, 0.0]]] * 2)), {})}
+    ahead, still = _constant_policy(cfg, [1.0, 0.0, 0.0]), _constant_policy(cfg, [0.0, 0.0, 0.0])
+    both = jax.tree.map(lambda a, b: jnp.concatenate([a, b]), ahead, still)  # training seed 0 drives, 1 stands
+    run = lambda p: evaluate_policy(p, cfg, suite, horizon_s=10.0)["line"]
+    assert (run(both)["SR"], run(both)["SR_std"]) == (50.0, 50.0)  # evaluation seed i takes training seed i
+    assert (run(one_policy_seed(both, 0))["SR"], run(one_policy_seed(both, 1))["SR"]) == (100.0, 0.0)
+    assert jax.tree.leaves(one_policy_seed(both, 1))[0].shape[0] == 1
+
+
+def test_policy_seed_the_file_lacks_is_a_one_line_error(capsys, tmp_path):
+    from seanav_jax.experiments import evaluate
+    from seanav_jax.io.policy import save_policy
+
+    cfg = PRESETS["tiny"]
+    policy, out = tmp_path / "p.npz", tmp_path / "r.json"
+    save_policy(policy, _constant_policy(cfg, [0.5, 0.0, 0.0], seeds=2), cfg, {"note": "test"})
+    for bad in ("2", "-1"):
+        with pytest.raises(SystemExit) as e:
+            evaluate.main(["--difficulty", "easy", "--policy", str(policy), "--policy-seed", bad, "--json", str(out)])
+        assert e.value.code == 2
+        err = capsys.readouterr().err.strip()
+        assert len(err.splitlines()) == 1 and f"--policy-seed {bad}" in err and "valid: 0 to 1" in err, err
+    assert not out.exists()
+
+
 def test_collision_shapes_score_own_default_and_footprint():
     # A pillar 0.23 m to the side of a straight run: clear of the trunk (0.165 m) and of a
     # policy's shape without the head's extra 7 cm (0.195 m), inside the default head (0.265 m).
@@ -94,7 +126,7 @@ def test_evaluate_cli_writes_the_json_shape(tmp_path):
                           timeout=600)
     assert proc.returncode == 0, proc.stderr[-2000:]
     res = json.loads(out.read_text())
-    assert res["provenance"]["randomization"] == "off"
+    assert res["provenance"]["randomization"] == "off" and res["provenance"]["policy_seed"] is None
     assert set(res) == {"easy", "hard", "provenance"}
     for d in ("easy", "hard"):
         r = res[d]

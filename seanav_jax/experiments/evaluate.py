@@ -27,8 +27,8 @@ from seanav_jax.envs.base import BaseNavEnv
 from seanav_jax.envs.legged_nav import WalkerError, make_env, walker_provenance, with_tier
 from seanav_jax.envs.scenes import ARENA_GAP
 from seanav_jax.envs.types import Scene, Trial
-from seanav_jax.experiments.cli import ArgumentParser, fail, parse_list
-from seanav_jax.io.policy import POLICY_HELP, SHIPPED_POLICY, PolicyFileError, load_policy
+from seanav_jax.experiments.cli import ArgumentParser, fail, load_policy_or_fail, parse_list
+from seanav_jax.io.policy import POLICY_HELP, SHIPPED_POLICY
 from seanav_jax.io.provenance import provenance
 from seanav_jax.ppo.networks import policy_log_std, policy_mean
 
@@ -312,6 +312,12 @@ def evaluate_policy(params, cfg: TrainConfig, suites: dict, seed: int = 0, horiz
     return results
 
 
+def one_policy_seed(params, seed: int):
+    """The file's training seed ``seed`` alone: leaves (P, ...) -> (1, ...), so that every
+    evaluation seed runs it (the one seed that ``export`` and ``record`` take to a robot)."""
+    return jax.tree.map(lambda x: x[seed:seed + 1], params)
+
+
 def format_table(results: dict, falls: bool = False) -> str:
     """A Table-1-like text table: one row per difficulty or scene; ``falls`` adds FR (legged tier)."""
     extra = f"{'FR (%)':>16}" if falls else ""
@@ -335,6 +341,9 @@ def build_parser() -> ArgumentParser:
     p.add_argument("--trials", type=int, default=100, help="trials per seed (default 100)")
     p.add_argument("--seeds", type=int, default=3, help="evaluation seeds (default 3)")
     p.add_argument("--policy", default=str(SHIPPED_POLICY), help=POLICY_HELP)
+    p.add_argument("--policy-seed", type=int, default=None, metavar="K",
+                   help="evaluate the file's training seed K alone on every evaluation seed (default: evaluation "
+                        "seed i takes training seed i mod the file's seeds)")
     p.add_argument("--json", default=None, metavar="OUT", help="write the results JSON here")
     p.add_argument("--horizon", type=float, default=20.0, help="seconds per trial (default 20)")
     p.add_argument("--seed", type=int, default=0, help="PRNG seed of the rollouts' noise")
@@ -392,10 +401,9 @@ def main(argv=None) -> int:
             check_export_path(args.export_scene)
         except SceneFormatError as e:
             fail(str(e))
-    try:
-        params, cfg, _ = load_policy(args.policy)
-    except PolicyFileError as e:
-        fail(str(e))
+    params, cfg, _ = load_policy_or_fail(args.policy, args.policy_seed)
+    if args.policy_seed is not None:
+        params = one_policy_seed(params, args.policy_seed)
     trained_tier = cfg.env.tier
     trained_shape = {f: getattr(cfg.env.body, f) for f in SHAPE_FIELDS}
     cfg = with_randomization(with_collision_shape(cfg, args.collision_shape), args.randomization)
@@ -421,7 +429,8 @@ def main(argv=None) -> int:
         suites[name] = (scenes, trials, stats)
     results = evaluate_policy(params, cfg, suites, seed=args.seed, horizon_s=args.horizon,
                               action_noise=args.action_noise)
-    results["provenance"] = provenance(time.time() - t0, policy=str(args.policy), seed=args.seed,
+    results["provenance"] = provenance(time.time() - t0, policy=str(args.policy), policy_seed=args.policy_seed,
+                                       seed=args.seed,
                                        tier=cfg.env.tier, trained_tier=trained_tier, ray_dropout=args.ray_dropout,
                                        action_noise=args.action_noise, arena_gap=args.arena_gap,
                                        traps=args.traps, randomization=args.randomization,
