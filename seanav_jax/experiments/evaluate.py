@@ -430,9 +430,8 @@ def main(argv=None) -> int:
     results = evaluate_policy(params, cfg, suites, seed=args.seed, horizon_s=args.horizon,
                               action_noise=args.action_noise)
     results["provenance"] = provenance(time.time() - t0, policy=str(args.policy), policy_seed=args.policy_seed,
-                                       seed=args.seed,
-                                       tier=cfg.env.tier, trained_tier=trained_tier, ray_dropout=args.ray_dropout,
-                                       action_noise=args.action_noise, arena_gap=args.arena_gap,
+                                       seed=args.seed, tier=cfg.env.tier, trained_tier=trained_tier,
+                                       ray_dropout=args.ray_dropout, action_noise=args.action_noise, arena_gap=args.arena_gap,
                                        traps=args.traps, randomization=args.randomization,
                                        collision_shape=args.collision_shape,
                                        collision_shape_m={f: getattr(cfg.env.body, f) for f in SHAPE_FIELDS},
