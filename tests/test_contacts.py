@@ -1,6 +1,7 @@
 """experiments.contacts: circle clearances and bearings by hand, the summary by hand, and its
 contacts are the ones evaluate's CR counts."""
 import dataclasses
+import json
 
 import jax
 import numpy as np
@@ -8,7 +9,10 @@ import pytest
 
 from seanav_jax.envs.types import Obstacles
 from seanav_jax.experiments import contacts, evaluate
-from seanav_jax.io.policy import SHIPPED_POLICY, load_policy
+from seanav_jax.config import PRESETS
+from seanav_jax.io.policy import SHIPPED_POLICY, load_policy, save_policy
+
+from constant_policy import constant_policy, seed_stack
 
 CENTERS = np.array([[-0.19, 0.0], [0.0, 0.0], [0.19, 0.0]], np.float32)
 RADII = np.full(3, 0.165, np.float32)
@@ -93,6 +97,25 @@ def test_its_contacts_are_evaluates_collisions():
     assert report["footprint"]["shape_m"] == {"expand_margin": 0.0, "head_extra": 0.0, "head_shift": 0.0, "tail_extra": 0.0}
 
 
+def test_policy_seed_replays_one_training_seed(tmp_path):
+    """A file whose seed 0 stands and seed 1 drives straight ahead through a hard arena: with
+    --policy-seed 0 nothing is touched, with 1 some trials are, on both evaluation seeds."""
+    cfg = PRESETS["tiny"]
+    policy = tmp_path / "p.npz"
+    save_policy(policy, seed_stack(constant_policy(cfg, [0.0, 0.0, 0.0]), constant_policy(cfg, [1.0, 0.0, 0.0])),
+                cfg, {"note": "test"})
+
+    def report(k):
+        out = tmp_path / f"r{k}.json"
+        contacts.main(["--policy", str(policy), "--policy-seed", str(k), "--shapes", "footprint", "--trials", "4",
+                       "--seeds", "2", "--horizon", "4", "--randomization", "off", "--json", str(out)])
+        return json.loads(out.read_text())
+
+    stand, drive = report(0), report(1)
+    assert stand["hard"]["footprint"]["touched"] == 0.0 < drive["hard"]["footprint"]["touched"]
+    assert (stand["provenance"]["policy_seed"], drive["provenance"]["policy_seed"]) == (0, 1)
+
+
 @pytest.mark.parametrize("argv, says", [
     (["--shapes", "footprint,nope"], "valid: policy, default, footprint"),
     (["--difficulty", "extreme"], "valid: easy, medium, hard"),
@@ -100,6 +123,7 @@ def test_its_contacts_are_evaluates_collisions():
     (["--horizon", "-2"], "positive number"),
     (["--arena-gap", "2"], "in [0, 1] m"),
     (["--policy", "/nonexistent.npz"], "does not exist"),
+    (["--policy-seed", "3"], "valid: 0 to 2"),
     (["--randomization", "maybe"], "choose from 'on', 'off'"),
 ])
 def test_bad_input_is_one_line_and_exit_2(argv, says, capsys):

@@ -13,6 +13,8 @@ from seanav_jax.experiments.evaluate import TrialOutcome, evaluate_policy, summa
 from seanav_jax.io.policy import example_observation
 from seanav_jax.ppo.networks import init_policy
 
+from constant_policy import constant_policy, seed_stack
+
 QUIET = RandomizationConfig(obs_noise=False, cmd_noise=False, dynamics=False)
 
 
@@ -29,14 +31,6 @@ def test_summary_rates_by_hand():
     assert (r["trials"], r["seeds"]) == (4, 2)
 
 
-def _constant_policy(cfg, command, seeds=1):
-    """Params whose mean command is ``command`` whatever the observation."""
-    p = init_policy(jax.random.PRNGKey(0), example_observation(cfg), cfg.ppo.network)
-    last = p["actor"]["mlp"][-1]
-    p["actor"]["mlp"][-1] = {"w": jnp.zeros_like(last["w"]), "b": jnp.asarray(command, jnp.float32)}
-    return jax.tree.map(lambda x: jnp.stack([x] * seeds), p)
-
-
 def test_scripted_policy_in_a_known_arena():
     cfg = replace(PRESETS["tiny"], env=EnvConfig(randomization=QUIET))
     scene, _, _ = load_scene({"arena": {"size": [12.0, 4.0]}, "obstacles": []}, cfg.env.scene)
@@ -46,7 +40,7 @@ def test_scripted_policy_in_a_known_arena():
     goal = jnp.array([[3.0, 0.0], [-5.0, 0.0]])
     scenes = jax.tree.map(lambda x: jnp.broadcast_to(x, (1, 2) + x.shape), scene)
     suite = {"line": (scenes, Trial(start[None], goal[None]), {})}
-    res = evaluate_policy(_constant_policy(cfg, [1.0, 0.0, 0.0]), cfg, suite, horizon_s=10.0)["line"]
+    res = evaluate_policy(seed_stack(constant_policy(cfg, [1.0, 0.0, 0.0])), cfg, suite, horizon_s=10.0)["line"]
     assert (res["SR"], res["TR"], res["CR"]) == (50.0, 50.0, 50.0)
     # the successful trial: 5.5 m at ~1 m/s after a 0.1 s lag
     assert 0.9 < res["avg_speed"] < 1.01
@@ -60,8 +54,8 @@ def test_policy_seed_runs_one_training_seed_on_every_evaluation_seed():
     # two evaluation seeds of one trial each: the goal 6 m straight ahead
     scenes = jax.tree.map(lambda x: jnp.broadcast_to(x, (2, 1) + x.shape), scene)
     suite = {"line": (scenes, Trial(jnp.array([[[-3.0, 0.0, 0.0]]] * 2), jnp.array([[[3.0, 0.0]]] * 2)), {})}
-    ahead, still = _constant_policy(cfg, [1.0, 0.0, 0.0]), _constant_policy(cfg, [0.0, 0.0, 0.0])
-    both = jax.tree.map(lambda a, b: jnp.concatenate([a, b]), ahead, still)  # training seed 0 drives, 1 stands
+    ahead, still = constant_policy(cfg, [1.0, 0.0, 0.0]), constant_policy(cfg, [0.0, 0.0, 0.0])
+    both = seed_stack(ahead, still)  # training seed 0 drives, 1 stands
     run = lambda p: evaluate_policy(p, cfg, suite, horizon_s=10.0)["line"]
     assert (run(both)["SR"], run(both)["SR_std"]) == (50.0, 50.0)  # evaluation seed i takes training seed i
     assert (run(one_policy_seed(both, 0))["SR"], run(one_policy_seed(both, 1))["SR"]) == (100.0, 0.0)
@@ -74,7 +68,7 @@ def test_policy_seed_the_file_lacks_is_a_one_line_error(capsys, tmp_path):
 
     cfg = PRESETS["tiny"]
     policy, out = tmp_path / "p.npz", tmp_path / "r.json"
-    save_policy(policy, _constant_policy(cfg, [0.5, 0.0, 0.0], seeds=2), cfg, {"note": "test"})
+    save_policy(policy, seed_stack(*[constant_policy(cfg, [0.5, 0.0, 0.0])] * 2), cfg, {"note": "test"})
     for bad in ("2", "-1"):
         with pytest.raises(SystemExit) as e:
             evaluate.main(["--difficulty", "easy", "--policy", str(policy), "--policy-seed", bad, "--json", str(out)])
@@ -96,7 +90,7 @@ def test_collision_shapes_score_own_default_and_footprint():
                               "obstacles": [{"shape": "cylinder", "center": [0.0, 0.43], "radius": 0.2}]}, cfg.env.scene)
     scenes = jax.tree.map(lambda x: jnp.broadcast_to(x, (1, 1) + x.shape), scene)
     suite = {"pass": (scenes, Trial(jnp.array([[[-3.0, 0.0, 0.0]]]), jnp.array([[[3.0, 0.0]]])), {})}
-    params = _constant_policy(cfg, [1.0, 0.0, 0.0])
+    params = seed_stack(constant_policy(cfg, [1.0, 0.0, 0.0]))
     own = evaluate_policy(params, cfg, suite, horizon_s=8.0)["pass"]
     default_cfg = with_collision_shape(cfg, "default")
     default = evaluate_policy(params, default_cfg, suite, horizon_s=8.0)["pass"]
@@ -118,7 +112,7 @@ def test_evaluate_cli_writes_the_json_shape(tmp_path):
 
     cfg = PRESETS["tiny"]
     policy = tmp_path / "p.npz"
-    save_policy(policy, _constant_policy(cfg, [0.5, 0.0, 0.0], seeds=2), cfg, {"note": "test"})
+    save_policy(policy, seed_stack(*[constant_policy(cfg, [0.5, 0.0, 0.0])] * 2), cfg, {"note": "test"})
     out = tmp_path / "r.json"
     proc = subprocess.run([sys.executable, "-m", "seanav_jax.experiments.evaluate", "--difficulty", "easy,hard",
                            "--trials", "3", "--seeds", "2", "--horizon", "1", "--policy", str(policy),
@@ -203,7 +197,7 @@ def test_randomization_off_makes_the_rollout_independent_of_the_noise_key(capsys
     trials = Trial(jnp.full((2, 1, 3), jnp.array([-3.0, 0.0, 0.0])), jnp.full((2, 1, 2), jnp.array([3.0, 0.0])))
     keys = jnp.stack([jax.random.PRNGKey(0), jax.random.PRNGKey(5)])
     paths = lambda c: np.asarray(make_trial_runner(c, horizon_s=8.0)(
-        _constant_policy(c, [1.0, 0.0, 0.0], seeds=2), scenes, trials, keys).path_length)[:, 0]
+        seed_stack(*[constant_policy(c, [1.0, 0.0, 0.0])] * 2), scenes, trials, keys).path_length)[:, 0]
     noisy, quiet = paths(cfg), paths(with_randomization(cfg, "off"))
     assert noisy[0] != noisy[1]  # command noise and friction differ between the keys ...
     assert quiet[0] == quiet[1]  # ... and without them the keys do not matter

@@ -1,5 +1,6 @@
 """experiments.failures: the sorting of failed trials by hand, and its trials are evaluate's."""
 import dataclasses
+import json
 
 import jax
 import numpy as np
@@ -7,7 +8,10 @@ import pytest
 
 from seanav_jax.envs.types import Obstacles
 from seanav_jax.experiments import evaluate, failures
-from seanav_jax.io.policy import SHIPPED_POLICY, load_policy
+from seanav_jax.config import PRESETS
+from seanav_jax.io.policy import SHIPPED_POLICY, load_policy, save_policy
+
+from constant_policy import constant_policy, seed_stack
 
 
 def _obstacles():
@@ -125,6 +129,26 @@ def test_with_action_noise_its_trials_are_still_evaluates():
     assert not np.allclose(np.asarray(cmd), np.asarray(cmd0))  # the noise reaches the executed command
 
 
+def test_policy_seed_sorts_one_training_seeds_failures(tmp_path):
+    """A file whose seed 0 drives ahead and seed 1 stands: with --policy-seed 1 every failure is
+    frozen, with 0 none is (by default evaluation seed i would take training seed i: half and half)."""
+    cfg = PRESETS["tiny"]
+    policy = tmp_path / "p.npz"
+    save_policy(policy, seed_stack(constant_policy(cfg, [1.0, 0.0, 0.0]), constant_policy(cfg, [0.0, 0.0, 0.0])),
+                cfg, {"note": "test"})
+
+    def report(k):
+        out = tmp_path / f"r{k}.json"
+        failures.main(["--policy", str(policy), "--policy-seed", str(k), "--difficulty", "easy", "--trials", "2",
+                       "--seeds", "2", "--horizon", "2", "--freeze-s", "1", "--randomization", "off", "--json", str(out)])
+        return json.loads(out.read_text())
+
+    drive, stand = report(0), report(1)
+    assert drive["easy"]["failures"] == stand["easy"]["failures"] == 4  # 2 s is too short for the 6 m goals
+    assert (drive["easy"]["frozen"], stand["easy"]["frozen"]) == (0, 4)
+    assert (drive["provenance"]["policy_seed"], stand["provenance"]["policy_seed"]) == (0, 1)
+
+
 @pytest.mark.parametrize("argv, says", [
     (["--difficulty", "extreme"], "valid: easy, medium, hard"),
     (["--trials", "0"], "positive integer"),
@@ -134,6 +158,7 @@ def test_with_action_noise_its_trials_are_still_evaluates():
     (["--arena-gap", "2"], "in [0, 1] m"),
     (["--traps", "9"], "trap count in [0, 6]"),
     (["--policy", "/nonexistent.npz"], "does not exist"),
+    (["--policy-seed", "3"], "valid: 0 to 2"),
     (["--randomization", "maybe"], "choose from 'on', 'off'"),
 ])
 def test_bad_input_is_one_line_and_exit_2(argv, says, capsys):

@@ -16,9 +16,9 @@ from seanav_jax.envs.scene_file import load_scene, save_scene
 from seanav_jax.envs.types import Trial
 from seanav_jax.experiments import record
 from seanav_jax.io.foxglove import SCHEMAS
-from seanav_jax.io.policy import example_observation, save_policy
-from seanav_jax.ppo.networks import init_policy
+from seanav_jax.io.policy import save_policy
 
+from constant_policy import constant_policy
 from env_rollout import env_rollout
 
 QUIET = RandomizationConfig(obs_noise=False, cmd_noise=False, dynamics=False)
@@ -30,14 +30,6 @@ CHUNK = 16
 STARTS = np.array([[-3.0, 0.0, 0.0], [-3.0, 0.0, 0.0]], np.float32)
 GOALS = np.array([[-1.5, 0.0], [-5.0, 0.0]], np.float32)
 COMMAND = [1.0, 0.0, 0.0]
-
-
-def constant_policy(cfg, command):
-    """One seed's params whose mean command is ``command`` whatever the observation."""
-    p = init_policy(jax.random.PRNGKey(0), example_observation(cfg), cfg.ppo.network)
-    last = p["actor"]["mlp"][-1]
-    p["actor"]["mlp"][-1] = {"w": jnp.zeros_like(last["w"]), "b": jnp.asarray(command, jnp.float32)}
-    return p
 
 
 def arena():

@@ -29,6 +29,13 @@ def parse_list(text: str, valid, flag: str) -> list[str]:
     return items
 
 
+def add_policy_seed_flag(p: argparse.ArgumentParser, verb: str) -> None:
+    """``--policy-seed K`` (default None): run the policy file's training seed K alone."""
+    p.add_argument("--policy-seed", type=int, default=None, metavar="K",
+                   help=f"{verb} the file's training seed K alone on every evaluation seed (default: evaluation "
+                        "seed i takes training seed i mod the file's seeds)")
+
+
 def load_policy_or_fail(path, policy_seed: int | None = None):
     """``io.policy.load_policy(path)`` -> (params, cfg, provenance), with a one-line error
     (exit 2) for a bad file or a ``--policy-seed`` that the file does not hold."""

@@ -27,7 +27,7 @@ from seanav_jax.envs.base import BaseNavEnv
 from seanav_jax.envs.legged_nav import WalkerError, make_env, walker_provenance, with_tier
 from seanav_jax.envs.scenes import ARENA_GAP
 from seanav_jax.envs.types import Scene, Trial
-from seanav_jax.experiments.cli import ArgumentParser, fail, load_policy_or_fail, parse_list
+from seanav_jax.experiments.cli import ArgumentParser, add_policy_seed_flag, fail, load_policy_or_fail, parse_list
 from seanav_jax.io.policy import POLICY_HELP, SHIPPED_POLICY
 from seanav_jax.io.provenance import provenance
 from seanav_jax.ppo.networks import policy_log_std, policy_mean
@@ -341,9 +341,7 @@ def build_parser() -> ArgumentParser:
     p.add_argument("--trials", type=int, default=100, help="trials per seed (default 100)")
     p.add_argument("--seeds", type=int, default=3, help="evaluation seeds (default 3)")
     p.add_argument("--policy", default=str(SHIPPED_POLICY), help=POLICY_HELP)
-    p.add_argument("--policy-seed", type=int, default=None, metavar="K",
-                   help="evaluate the file's training seed K alone on every evaluation seed (default: evaluation "
-                        "seed i takes training seed i mod the file's seeds)")
+    add_policy_seed_flag(p, "evaluate")
     p.add_argument("--json", default=None, metavar="OUT", help="write the results JSON here")
     p.add_argument("--horizon", type=float, default=20.0, help="seconds per trial (default 20)")
     p.add_argument("--seed", type=int, default=0, help="PRNG seed of the rollouts' noise")

@@ -43,7 +43,7 @@ import numpy as np
 
 from seanav_jax.envs.scenes import ARENA_GAP
 from seanav_jax.envs.types import Obstacles
-from seanav_jax.experiments.cli import ArgumentParser, fail, load_policy_or_fail, parse_list
+from seanav_jax.experiments.cli import ArgumentParser, add_policy_seed_flag, fail, load_policy_or_fail, parse_list
 from seanav_jax.io.policy import POLICY_HELP, SHIPPED_POLICY
 from seanav_jax.io.provenance import provenance
 
@@ -268,6 +268,7 @@ def build_parser() -> ArgumentParser:
 
     p = ArgumentParser(prog=PROG, description=__doc__.split("\n\n")[0])
     p.add_argument("--policy", default=str(SHIPPED_POLICY), help=POLICY_HELP)
+    add_policy_seed_flag(p, "sort the failures of")
     p.add_argument("--difficulty", default="hard", help="comma-separated: easy, medium, hard (default hard)")
     p.add_argument("--trials", type=int, default=100, help="trials per seed (default 100)")
     p.add_argument("--seeds", type=int, default=1, help="evaluation seeds (default 1)")
@@ -289,7 +290,8 @@ def build_parser() -> ArgumentParser:
 
 def main(argv=None) -> int:
     from seanav_jax.envs.scenes import DIFFICULTIES
-    from seanav_jax.experiments.evaluate import action_noise_error, arena_gap_error, traps_error, with_randomization
+    from seanav_jax.experiments.evaluate import (action_noise_error, arena_gap_error, one_policy_seed, traps_error,
+                                                 with_randomization)
 
     args = build_parser().parse_args(argv)
     difficulties = parse_list(args.difficulty, tuple(DIFFICULTIES), "--difficulty")
@@ -305,7 +307,9 @@ def main(argv=None) -> int:
         fail(error, PROG)
     if args.freeze_s > args.horizon:
         fail(f"--freeze-s {args.freeze_s} is longer than --horizon {args.horizon}", PROG)
-    params, cfg, _ = load_policy_or_fail(args.policy)
+    params, cfg, _ = load_policy_or_fail(args.policy, args.policy_seed)
+    if args.policy_seed is not None:
+        params = one_policy_seed(params, args.policy_seed)
     cfg = with_randomization(cfg, args.randomization)
     t0 = time.time()
     try:
@@ -313,7 +317,8 @@ def main(argv=None) -> int:
                                 args.freeze_s, args.near, args.action_noise, args.arena_gap, args.traps)
     except ValueError as e:
         fail(str(e), PROG)
-    report["provenance"] = {**provenance(time.time() - t0, policy=args.policy), "seed": args.seed,
+    report["provenance"] = {**provenance(time.time() - t0, policy=args.policy, policy_seed=args.policy_seed),
+                            "seed": args.seed,
                             "freeze_s": args.freeze_s, "near_m": args.near, "action_noise": args.action_noise,
                             "arena_gap_m": args.arena_gap, "traps": args.traps, "randomization": args.randomization}
     print(format_report(report))
