@@ -3,7 +3,7 @@ the recorder's and the failure and contact reports' tests."""
 import jax
 import jax.numpy as jnp
 
-from seanav_jax.io.policy import example_observation
+from seanav_jax.io.policy import example_observation, save_policy
 from seanav_jax.ppo.networks import init_policy
 
 
@@ -18,3 +18,9 @@ def constant_policy(cfg, command):
 def seed_stack(*params):
     """Several seeds' params stacked on a leading seed axis: leaves (P, ...)."""
     return jax.tree.map(lambda *x: jnp.stack(x), *params)
+
+
+def save_constant_policies(path, cfg, *commands):
+    """Write a policy file whose training seed k commands ``commands[k]``; returns ``path``."""
+    save_policy(path, seed_stack(*[constant_policy(cfg, c) for c in commands]), cfg, {"note": "test"})
+    return path

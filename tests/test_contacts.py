@@ -10,9 +10,9 @@ import pytest
 from seanav_jax.envs.types import Obstacles
 from seanav_jax.experiments import contacts, evaluate
 from seanav_jax.config import PRESETS
-from seanav_jax.io.policy import SHIPPED_POLICY, load_policy, save_policy
+from seanav_jax.io.policy import SHIPPED_POLICY, load_policy
 
-from constant_policy import constant_policy, seed_stack
+from constant_policy import save_constant_policies
 
 CENTERS = np.array([[-0.19, 0.0], [0.0, 0.0], [0.19, 0.0]], np.float32)
 RADII = np.full(3, 0.165, np.float32)
@@ -100,10 +100,7 @@ def test_its_contacts_are_evaluates_collisions():
 def test_policy_seed_replays_one_training_seed(tmp_path):
     """A file whose seed 0 stands and seed 1 drives straight ahead through a hard arena: with
     --policy-seed 0 nothing is touched, with 1 some trials are, on both evaluation seeds."""
-    cfg = PRESETS["tiny"]
-    policy = tmp_path / "p.npz"
-    save_policy(policy, seed_stack(constant_policy(cfg, [0.0, 0.0, 0.0]), constant_policy(cfg, [1.0, 0.0, 0.0])),
-                cfg, {"note": "test"})
+    policy = save_constant_policies(tmp_path / "p.npz", PRESETS["tiny"], [0.0, 0.0, 0.0], [1.0, 0.0, 0.0])
 
     def report(k):
         out = tmp_path / f"r{k}.json"

@@ -13,7 +13,7 @@ from seanav_jax.experiments.evaluate import TrialOutcome, evaluate_policy, summa
 from seanav_jax.io.policy import example_observation
 from seanav_jax.ppo.networks import init_policy
 
-from constant_policy import constant_policy, seed_stack
+from constant_policy import constant_policy, save_constant_policies, seed_stack
 
 QUIET = RandomizationConfig(obs_noise=False, cmd_noise=False, dynamics=False)
 
@@ -64,11 +64,9 @@ def test_policy_seed_runs_one_training_seed_on_every_evaluation_seed():
 
 def test_policy_seed_the_file_lacks_is_a_one_line_error(capsys, tmp_path):
     from seanav_jax.experiments import evaluate
-    from seanav_jax.io.policy import save_policy
 
-    cfg = PRESETS["tiny"]
-    policy, out = tmp_path / "p.npz", tmp_path / "r.json"
-    save_policy(policy, seed_stack(*[constant_policy(cfg, [0.5, 0.0, 0.0])] * 2), cfg, {"note": "test"})
+    policy = save_constant_policies(tmp_path / "p.npz", PRESETS["tiny"], [0.5, 0.0, 0.0], [0.5, 0.0, 0.0])
+    out = tmp_path / "r.json"
     for bad in ("2", "-1"):
         with pytest.raises(SystemExit) as e:
             evaluate.main(["--difficulty", "easy", "--policy", str(policy), "--policy-seed", bad, "--json", str(out)])
@@ -108,11 +106,7 @@ def test_evaluate_cli_writes_the_json_shape(tmp_path):
     import subprocess
     import sys
 
-    from seanav_jax.io.policy import save_policy
-
-    cfg = PRESETS["tiny"]
-    policy = tmp_path / "p.npz"
-    save_policy(policy, seed_stack(*[constant_policy(cfg, [0.5, 0.0, 0.0])] * 2), cfg, {"note": "test"})
+    policy = save_constant_policies(tmp_path / "p.npz", PRESETS["tiny"], [0.5, 0.0, 0.0], [0.5, 0.0, 0.0])
     out = tmp_path / "r.json"
     proc = subprocess.run([sys.executable, "-m", "seanav_jax.experiments.evaluate", "--difficulty", "easy,hard",
                            "--trials", "3", "--seeds", "2", "--horizon", "1", "--policy", str(policy),

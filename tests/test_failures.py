@@ -9,9 +9,9 @@ import pytest
 from seanav_jax.envs.types import Obstacles
 from seanav_jax.experiments import evaluate, failures
 from seanav_jax.config import PRESETS
-from seanav_jax.io.policy import SHIPPED_POLICY, load_policy, save_policy
+from seanav_jax.io.policy import SHIPPED_POLICY, load_policy
 
-from constant_policy import constant_policy, seed_stack
+from constant_policy import save_constant_policies
 
 
 def _obstacles():
@@ -132,10 +132,7 @@ def test_with_action_noise_its_trials_are_still_evaluates():
 def test_policy_seed_sorts_one_training_seeds_failures(tmp_path):
     """A file whose seed 0 drives ahead and seed 1 stands: with --policy-seed 1 every failure is
     frozen, with 0 none is (by default evaluation seed i would take training seed i: half and half)."""
-    cfg = PRESETS["tiny"]
-    policy = tmp_path / "p.npz"
-    save_policy(policy, seed_stack(constant_policy(cfg, [1.0, 0.0, 0.0]), constant_policy(cfg, [0.0, 0.0, 0.0])),
-                cfg, {"note": "test"})
+    policy = save_constant_policies(tmp_path / "p.npz", PRESETS["tiny"], [1.0, 0.0, 0.0], [0.0, 0.0, 0.0])
 
     def report(k):
         out = tmp_path / f"r{k}.json"

@@ -16,9 +16,8 @@ from seanav_jax.envs.scene_file import load_scene, save_scene
 from seanav_jax.envs.types import Trial
 from seanav_jax.experiments import record
 from seanav_jax.io.foxglove import SCHEMAS
-from seanav_jax.io.policy import save_policy
 
-from constant_policy import constant_policy
+from constant_policy import constant_policy, save_constant_policies
 from env_rollout import env_rollout
 
 QUIET = RandomizationConfig(obs_noise=False, cmd_noise=False, dynamics=False)
@@ -240,8 +239,7 @@ def test_cli_help_and_bad_input(tmp_path, capsys):
 
 
 def test_cli_records_a_scene_file(tmp_path, capsys):
-    policy = tmp_path / "p.npz"
-    save_policy(policy, jax.tree.map(lambda x: x[None], constant_policy(CFG, COMMAND)), CFG, {"note": "test"})
+    policy = save_constant_policies(tmp_path / "p.npz", CFG, COMMAND)
     scene_file = tmp_path / "room.json"
     save_scene(scene_file, arena(), Trial(jnp.asarray(STARTS[:1]), jnp.asarray(GOALS[:1])), name="room")
     out = tmp_path / "sub" / "room.mcap"
