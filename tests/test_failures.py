@@ -6,9 +6,9 @@ import jax
 import numpy as np
 import pytest
 
+from seanav_jax.config import PRESETS
 from seanav_jax.envs.types import Obstacles
 from seanav_jax.experiments import evaluate, failures
-from seanav_jax.config import PRESETS
 from seanav_jax.io.policy import SHIPPED_POLICY, load_policy
 
 from constant_policy import save_constant_policies

@@ -318,9 +318,9 @@ def main(argv=None) -> int:
     except ValueError as e:
         fail(str(e), PROG)
     report["provenance"] = {**provenance(time.time() - t0, policy=args.policy, policy_seed=args.policy_seed),
-                            "seed": args.seed,
-                            "freeze_s": args.freeze_s, "near_m": args.near, "action_noise": args.action_noise,
-                            "arena_gap_m": args.arena_gap, "traps": args.traps, "randomization": args.randomization}
+                            "seed": args.seed, "freeze_s": args.freeze_s, "near_m": args.near,
+                            "action_noise": args.action_noise, "arena_gap_m": args.arena_gap, "traps": args.traps,
+                            "randomization": args.randomization}
     print(format_report(report))
     if args.json:
         Path(args.json).parent.mkdir(parents=True, exist_ok=True)
