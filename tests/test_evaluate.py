@@ -47,7 +47,7 @@ def test_scripted_policy_in_a_known_arena():
 
 
 def test_policy_seed_runs_one_training_seed_on_every_evaluation_seed():
-    from seanav_jax.experiments.evaluate import one_policy_seed
+    from seanav_jax.io.policy import one_policy_seed
 
     cfg = replace(PRESETS["tiny"], env=EnvConfig(randomization=QUIET))
     scene, _, _ = load_scene({"arena": {"size": [12.0, 4.0]}, "obstacles": []}, cfg.env.scene)

@@ -51,3 +51,12 @@ def load_policy_or_fail(path, policy_seed: int | None = None):
     if policy_seed is not None and not 0 <= policy_seed < n:
         fail(f"--policy-seed {policy_seed}: {path} holds {n} seeds (valid: 0 to {n - 1})")
     return params, cfg, prov
+
+
+def load_policy_seeds_or_fail(path, policy_seed: int | None = None):
+    """``load_policy_or_fail``, with the params cut to training seed ``policy_seed`` (leaves
+    (1, ...)) when one is given, as ``--policy-seed`` asks; all seeds (S, ...) otherwise."""
+    from seanav_jax.io.policy import one_policy_seed
+
+    params, cfg, prov = load_policy_or_fail(path, policy_seed)
+    return (params if policy_seed is None else one_policy_seed(params, policy_seed)), cfg, prov

@@ -37,7 +37,7 @@ import numpy as np
 
 from seanav_jax.envs.base import CONTACT_TOL
 from seanav_jax.envs.scenes import ARENA_GAP
-from seanav_jax.experiments.cli import ArgumentParser, add_policy_seed_flag, fail, load_policy_or_fail, parse_list
+from seanav_jax.experiments.cli import ArgumentParser, add_policy_seed_flag, fail, load_policy_seeds_or_fail, parse_list
 from seanav_jax.io.policy import POLICY_HELP, SHIPPED_POLICY
 from seanav_jax.io.provenance import provenance
 
@@ -208,7 +208,7 @@ def build_parser() -> ArgumentParser:
 
 def main(argv=None) -> int:
     from seanav_jax.envs.scenes import DIFFICULTIES
-    from seanav_jax.experiments.evaluate import COLLISION_SHAPES, arena_gap_error, one_policy_seed, with_randomization
+    from seanav_jax.experiments.evaluate import COLLISION_SHAPES, arena_gap_error, with_randomization
 
     args = build_parser().parse_args(argv)
     difficulties = parse_list(args.difficulty, tuple(DIFFICULTIES), "--difficulty")
@@ -223,9 +223,7 @@ def main(argv=None) -> int:
     out = Path(args.json) if args.json else None
     if out is not None and out.is_dir():
         fail(f"--json {out} is a directory; give a file path", PROG)
-    params, cfg, _ = load_policy_or_fail(args.policy, args.policy_seed)
-    if args.policy_seed is not None:
-        params = one_policy_seed(params, args.policy_seed)
+    params, cfg, _ = load_policy_seeds_or_fail(args.policy, args.policy_seed)
     if cfg.env.tier != "base":
         fail(f"{args.policy} is a {cfg.env.tier}-tier policy; contacts replays the base tier only", PROG)
     cfg = with_randomization(cfg, args.randomization)

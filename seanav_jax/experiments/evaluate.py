@@ -27,7 +27,7 @@ from seanav_jax.envs.base import BaseNavEnv
 from seanav_jax.envs.legged_nav import WalkerError, make_env, walker_provenance, with_tier
 from seanav_jax.envs.scenes import ARENA_GAP
 from seanav_jax.envs.types import Scene, Trial
-from seanav_jax.experiments.cli import ArgumentParser, add_policy_seed_flag, fail, load_policy_or_fail, parse_list
+from seanav_jax.experiments.cli import ArgumentParser, add_policy_seed_flag, fail, load_policy_seeds_or_fail, parse_list
 from seanav_jax.io.policy import POLICY_HELP, SHIPPED_POLICY
 from seanav_jax.io.provenance import provenance
 from seanav_jax.ppo.networks import policy_log_std, policy_mean
@@ -312,12 +312,6 @@ def evaluate_policy(params, cfg: TrainConfig, suites: dict, seed: int = 0, horiz
     return results
 
 
-def one_policy_seed(params, seed: int):
-    """The file's training seed ``seed`` alone: leaves (P, ...) -> (1, ...), so that every
-    evaluation seed runs it (the one seed that ``export`` and ``record`` take to a robot)."""
-    return jax.tree.map(lambda x: x[seed:seed + 1], params)
-
-
 def format_table(results: dict, falls: bool = False) -> str:
     """A Table-1-like text table: one row per difficulty or scene; ``falls`` adds FR (legged tier)."""
     extra = f"{'FR (%)':>16}" if falls else ""
@@ -399,9 +393,7 @@ def main(argv=None) -> int:
             check_export_path(args.export_scene)
         except SceneFormatError as e:
             fail(str(e))
-    params, cfg, _ = load_policy_or_fail(args.policy, args.policy_seed)
-    if args.policy_seed is not None:
-        params = one_policy_seed(params, args.policy_seed)
+    params, cfg, _ = load_policy_seeds_or_fail(args.policy, args.policy_seed)
     trained_tier = cfg.env.tier
     trained_shape = {f: getattr(cfg.env.body, f) for f in SHAPE_FIELDS}
     cfg = with_randomization(with_collision_shape(cfg, args.collision_shape), args.randomization)
@@ -429,8 +421,8 @@ def main(argv=None) -> int:
                               action_noise=args.action_noise)
     results["provenance"] = provenance(time.time() - t0, policy=str(args.policy), policy_seed=args.policy_seed,
                                        seed=args.seed, tier=cfg.env.tier, trained_tier=trained_tier,
-                                       ray_dropout=args.ray_dropout, action_noise=args.action_noise, arena_gap=args.arena_gap,
-                                       traps=args.traps, randomization=args.randomization,
+                                       ray_dropout=args.ray_dropout, action_noise=args.action_noise,
+                                       arena_gap=args.arena_gap, traps=args.traps, randomization=args.randomization,
                                        collision_shape=args.collision_shape,
                                        collision_shape_m={f: getattr(cfg.env.body, f) for f in SHAPE_FIELDS},
                                        trained_shape_m=trained_shape,

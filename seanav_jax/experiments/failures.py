@@ -43,7 +43,7 @@ import numpy as np
 
 from seanav_jax.envs.scenes import ARENA_GAP
 from seanav_jax.envs.types import Obstacles
-from seanav_jax.experiments.cli import ArgumentParser, add_policy_seed_flag, fail, load_policy_or_fail, parse_list
+from seanav_jax.experiments.cli import ArgumentParser, add_policy_seed_flag, fail, load_policy_seeds_or_fail, parse_list
 from seanav_jax.io.policy import POLICY_HELP, SHIPPED_POLICY
 from seanav_jax.io.provenance import provenance
 
@@ -290,8 +290,7 @@ def build_parser() -> ArgumentParser:
 
 def main(argv=None) -> int:
     from seanav_jax.envs.scenes import DIFFICULTIES
-    from seanav_jax.experiments.evaluate import (action_noise_error, arena_gap_error, one_policy_seed, traps_error,
-                                                 with_randomization)
+    from seanav_jax.experiments.evaluate import action_noise_error, arena_gap_error, traps_error, with_randomization
 
     args = build_parser().parse_args(argv)
     difficulties = parse_list(args.difficulty, tuple(DIFFICULTIES), "--difficulty")
@@ -307,9 +306,7 @@ def main(argv=None) -> int:
         fail(error, PROG)
     if args.freeze_s > args.horizon:
         fail(f"--freeze-s {args.freeze_s} is longer than --horizon {args.horizon}", PROG)
-    params, cfg, _ = load_policy_or_fail(args.policy, args.policy_seed)
-    if args.policy_seed is not None:
-        params = one_policy_seed(params, args.policy_seed)
+    params, cfg, _ = load_policy_seeds_or_fail(args.policy, args.policy_seed)
     cfg = with_randomization(cfg, args.randomization)
     t0 = time.time()
     try:

@@ -79,6 +79,12 @@ def save_policy(path, params, cfg: TrainConfig, provenance: dict) -> Path:
     return path
 
 
+def one_policy_seed(params, seed: int):
+    """A policy file's training seed ``seed`` alone: leaves (S, ...) -> (1, ...), so that every
+    evaluation seed runs it (the one seed that ``export`` and ``record`` take to a robot)."""
+    return jax.tree.map(lambda x: x[seed:seed + 1], params)
+
+
 def load_policy(path, config_cls=TrainConfig, example=example_observation, action_size: int = 3) -> tuple[dict, TrainConfig, dict]:
     """Read a policy file -> (params with leaves (S, ...), config, provenance).
 
