@@ -1,5 +1,5 @@
 """experiments.oracle: the planned field, the follower's command by hand, the follower gets round a
-wall where the straight line stays stuck, the joint counts, and the CLI."""
+wall where the straight line stays stuck, the joint counts, and the CLI (with ``--policy-seed``)."""
 import json
 import math
 import subprocess
@@ -10,8 +10,9 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
+from constant_policy import save_constant_policies
 from fast_compile import fast_compile_env
-from seanav_jax.config import TrainConfig, replace
+from seanav_jax.config import PRESETS, TrainConfig, replace
 from seanav_jax.envs.types import Scene, Trial, empty_obstacles
 from seanav_jax.experiments import oracle
 from seanav_jax.experiments.evaluate import TrialOutcome
@@ -119,11 +120,32 @@ def _cli(*args, tmp_path):
 
 
 def test_cli_bad_input_is_one_line(tmp_path):
+    policy = save_constant_policies(tmp_path / "p.npz", PRESETS["tiny"], [0.0, 0.0, 0.0])
     for args, word in ((["--speed", "-1"], "speed"), (["--difficulty", "extreme"], "extreme"),
-                       (["--policy", str(tmp_path / "missing.npz")], "missing")):
+                       (["--policy", str(tmp_path / "missing.npz")], "missing"),
+                       (["--policy-seed", "0"], "needs --policy"),
+                       (["--policy", str(policy), "--policy-seed", "1"], "valid: 0 to 0")):
         r = _cli(*args, tmp_path=tmp_path)
         assert r.returncode == 2, r.stderr
         assert len(r.stderr.strip().splitlines()) == 1 and word in r.stderr
+
+
+def test_policy_seed_compares_one_training_seed(tmp_path):
+    """A file whose seed 0 drives ahead at 1.5 m/s and seed 1 stands: in 8 s the driving seed
+    touches an obstacle in every trial and the standing one in none, whichever evaluation seed
+    runs it (by default evaluation seed i would take training seed i: CR 50 ± 50)."""
+    policy = save_constant_policies(tmp_path / "p.npz", PRESETS["tiny"], [1.5, 0.0, 0.0], [0.0, 0.0, 0.0])
+
+    def compare(k):
+        out = tmp_path / f"o{k}.json"
+        oracle.main(["--policy", str(policy), "--policy-seed", str(k), "--difficulty", "easy", "--trials", "2",
+                     "--seeds", "2", "--horizon", "8", "--cells", "32", "--randomization", "off", "--json", str(out)])
+        return json.loads(out.read_text())
+
+    drive, stand = compare(0), compare(1)
+    assert (drive["easy"]["policy"]["CR"], stand["easy"]["policy"]["CR"]) == (100.0, 0.0)
+    assert drive["easy"]["policy"]["trials"] == 2 and drive["easy"]["policy"]["seeds"] == 2
+    assert (drive["provenance"]["policy_seed"], stand["provenance"]["policy_seed"]) == (0, 1)
 
 
 def test_cli_writes_results_with_provenance(tmp_path):

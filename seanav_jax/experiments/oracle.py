@@ -28,7 +28,8 @@ from seanav_jax.config import TrainConfig, replace
 from seanav_jax.envs import flood, path_follower, path_guide
 from seanav_jax.envs.scenes import ARENA_GAP
 from seanav_jax.envs.types import Scene, Trial
-from seanav_jax.experiments.cli import ArgumentParser, fail, parse_list
+from seanav_jax.experiments.cli import (ArgumentParser, add_policy_seed_flag, fail, load_policy_seeds_or_fail,
+                                         parse_list)
 from seanav_jax.io.provenance import provenance
 
 
@@ -175,6 +176,7 @@ def build_parser() -> ArgumentParser:
     p.add_argument("--policy", default=None, metavar="PATH|NAME",
                    help="also evaluate this policy on the same trials (its env settings, shape and noise) and "
                         "count the trials it fails that the oracle completes; default: none")
+    add_policy_seed_flag(p, "compare")
     p.add_argument("--collision-shape", choices=COLLISION_SHAPES, default="policy",
                    help="the shape whose contacts CR counts: the policy's own (the package default without "
                         "--policy), the package's default expanded shape, or the footprint")
@@ -200,11 +202,11 @@ def main(argv=None) -> int:
     out = Path(args.json) if args.json else None
     if out is not None and out.is_dir():
         fail(f"--json {out} is a directory; give a file path")
+    if args.policy_seed is not None and args.policy is None:
+        fail(f"--policy-seed {args.policy_seed} needs --policy PATH|NAME")
     params, cfg = None, TrainConfig()
     if args.policy is not None:
-        from seanav_jax.experiments.cli import load_policy_or_fail
-
-        params, cfg, _ = load_policy_or_fail(args.policy)
+        params, cfg, _ = load_policy_seeds_or_fail(args.policy, args.policy_seed)
         if cfg.env.tier != "base":
             fail(f"--policy {args.policy} was trained on the {cfg.env.tier} tier; the oracle drives the base tier")
     cfg = with_randomization(with_collision_shape(cfg, args.collision_shape), args.randomization)
@@ -212,7 +214,7 @@ def main(argv=None) -> int:
     suites = suites_or_fail(names, args.trials, args.seeds, cfg.env.scene, args.arena_gap, args.traps)
     results = evaluate_oracle(cfg, ocfg, suites, seed=args.seed, horizon_s=args.horizon, policy=params)
     results["provenance"] = provenance(time.time() - t0, controller="oracle path follower", seed=args.seed,
-                                       policy=args.policy,
+                                       policy=args.policy, policy_seed=args.policy_seed,
                                        oracle={k: getattr(ocfg, k) for k in OracleConfig.__dataclass_fields__},
                                        arena_gap=args.arena_gap, traps=args.traps,
                                        collision_shape=args.collision_shape, randomization=args.randomization)
