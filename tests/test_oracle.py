@@ -132,7 +132,7 @@ def test_cli_bad_input_is_one_line(tmp_path):
 
 def test_policy_seed_compares_one_training_seed(tmp_path):
     """A file whose seed 0 drives ahead at 1.5 m/s and seed 1 stands: in 8 s the driving seed
-    touches an obstacle in every trial and the standing one in none, whichever evaluation seed
+    touches something in every trial and the standing one nothing, whichever evaluation seed
     runs it (by default evaluation seed i would take training seed i: CR 50 ± 50)."""
     policy = save_constant_policies(tmp_path / "p.npz", PRESETS["tiny"], [1.5, 0.0, 0.0], [0.0, 0.0, 0.0])
 
