@@ -1,7 +1,7 @@
 #!/bin/bash
 # One piece of GPU training for the device machine, whose command is cut at its limit.
 #
-#   OUT=DIR LIM=SECONDS [RESUME=1] [NOCKPT=1] [WHEELS=.whl] \
+#   OUT=DIR LIM=SECONDS [RESUME=1] [NOCKPT=1] [WHEELS=.whl] [PART_BYTES=15728640] \
 #       bash scripts/device_piece.sh NAME RUN_DIR [train arguments ...]
 #
 # Installs the wheels in $WHEELS (if any) into /tmp/site, writes the card's name to
@@ -9,10 +9,13 @@
 # (`--resume RUN_DIR ...` with RESUME=1) in the background under `timeout LIM-setup-25` s, its
 # output in $OUT/NAME.log. Every 20 s and at the end it packs RUN_DIR without checkpoints into
 # $OUT/NAME.tgz, so a call cut at the device's limit still brings back what it had; the log's
-# last line reads "rc CODE after SECONDS s". Unless NOCKPT=1, the newest checkpoint then goes
-# (ckpt_*.npz and its .json sidecar) to $OUT/NAME_ckpt.tar.partXX in 15 MB parts (the device
-# returns files up to 16 MiB): unpack NAME.tgz, then `cat NAME_ckpt.tar.part* | tar xf -` puts
-# it back under RUN_DIR/checkpoints/, and `train --resume RUN_DIR` goes on from it.
+# last line reads "rc CODE after SECONDS s". The device returns files up to 16 MiB, so a pack
+# larger than PART_BYTES (15 MiB; a wide network's three policies are more) is left as
+# $OUT/NAME.tgz.partXX instead: `cat NAME.tgz.part* | tar xzf -` unpacks it. Unless NOCKPT=1,
+# the newest checkpoint then goes (ckpt_*.npz and its .json sidecar) to
+# $OUT/NAME_ckpt.tar.partXX in parts of PART_BYTES: unpack the run, then
+# `cat NAME_ckpt.tar.part* | tar xf -` puts it back under RUN_DIR/checkpoints/, and
+# `train --resume RUN_DIR` goes on from it.
 set -u
 T0=$(date +%s)
 die() { echo "device_piece.sh: $*" >&2; exit 2; }
@@ -21,6 +24,9 @@ die() { echo "device_piece.sh: $*" >&2; exit 2; }
 [[ "${LIM:-}" =~ ^[0-9]+$ ]] && [ "$LIM" -ge 60 ] || die "LIM must be whole seconds >= 60; got '${LIM:-}'"
 NAME=$1; RUN=$2; shift 2
 [[ "$NAME" =~ ^[A-Za-z0-9_.-]+$ ]] || die "NAME must be letters, digits, '_', '.', '-'; got '$NAME'"
+PART_BYTES=${PART_BYTES:-15728640}
+[[ "$PART_BYTES" =~ ^[0-9]+$ ]] && [ "$PART_BYTES" -ge 1024 ] \
+  || die "PART_BYTES must be whole bytes >= 1024; got '$PART_BYTES'"
 
 WHEELS=${WHEELS:-.whl}
 if compgen -G "$WHEELS/*.whl" > /dev/null; then
@@ -38,8 +44,16 @@ LEFT=$(( LIM - ($(date +%s) - T0) - 25 ))
 if [ "${RESUME:-0}" = 1 ]; then ARGS=(--resume "$RUN" "$@"); else ARGS=(--run-dir "$RUN" "$@"); fi
 timeout "$LEFT" python -m seanav_jax.experiments.train "${ARGS[@]}" > "$OUT/$NAME.log" 2>&1 &
 P=$!
-pack() { [ -d "$RUN" ] && tar czf "$OUT/$NAME.tgz.tmp" --exclude=checkpoints "$RUN" 2>/dev/null \
-           && mv "$OUT/$NAME.tgz.tmp" "$OUT/$NAME.tgz"; }
+pack() {
+  local T="$OUT/$NAME.tgz.tmp"
+  [ -d "$RUN" ] && tar czf "$T" --exclude=checkpoints "$RUN" 2>/dev/null || return 0
+  rm -f "$OUT/$NAME.tgz" "$OUT/$NAME.tgz.part"*
+  if [ "$(stat -c %s "$T")" -gt "$PART_BYTES" ]; then
+    split -b "$PART_BYTES" "$T" "$OUT/$NAME.tgz.part" && rm -f "$T"
+  else
+    mv "$T" "$OUT/$NAME.tgz"
+  fi
+}
 # Sleep in 1 s steps so that a short run is packed as soon as it ends.
 while kill -0 $P 2>/dev/null; do
   for _ in $(seq 20); do kill -0 $P 2>/dev/null || break; sleep 1; done
@@ -50,6 +64,6 @@ pack
 echo "rc $RC after $(( $(date +%s) - T0 )) s" >> "$OUT/$NAME.log"
 if [ "${NOCKPT:-0}" != 1 ]; then
   C=$(ls "$RUN"/checkpoints/ckpt_*.npz 2>/dev/null | sort | tail -1)
-  [ -n "$C" ] && tar cf - "$C" "${C%.npz}.json" | split -b 15M - "$OUT/${NAME}_ckpt.tar.part"
+  [ -n "$C" ] && tar cf - "$C" "${C%.npz}.json" | split -b "$PART_BYTES" - "$OUT/${NAME}_ckpt.tar.part"
 fi
 exit $RC

@@ -1,6 +1,7 @@
 """scripts/device_piece.sh, the GPU pieces' wrapper, run here on the tiny preset: the packed run,
-the log's return code and the checkpoint parts that put the newest checkpoint back; a run cut at
-LIM; and its usage errors (one line, exit 2, nothing written)."""
+the log's return code and the checkpoint parts that put the newest checkpoint back; a pack over
+PART_BYTES left in parts; a run cut at LIM; and its usage errors (one line, exit 2, nothing
+written)."""
 import io
 import os
 import re
@@ -50,6 +51,25 @@ def test_piece_packs_the_run_and_its_newest_checkpoint(tmp_path):
     assert verify_checkpoint(restored) and restored.read_bytes() == newest.read_bytes()
 
 
+def test_piece_splits_a_pack_larger_than_part_bytes(tmp_path):
+    """The device returns files up to 16 MiB: a larger pack comes back as NAME.tgz.partXX, no
+    part over PART_BYTES, and the parts joined are the whole run."""
+    out = tmp_path / "out"
+    out.mkdir()
+    proc = _piece(tmp_path, "big", "runs/big", "--preset", "tiny", "--steps", str(16 * 8 * 2),
+                  "--no-eval", "--quiet", OUT=str(out), LIM="400", NOCKPT="1", PART_BYTES="4096")
+    assert proc.returncode == 0, proc.stderr + (out / "big.log").read_text()[-2000:]
+    parts = sorted(out.glob("big.tgz.part*"))
+    assert len(parts) >= 2 and not (out / "big.tgz").exists(), sorted(p.name for p in out.iterdir())
+    assert all(p.stat().st_size == 4096 for p in parts[:-1]) and parts[-1].stat().st_size <= 4096
+    with tarfile.open(fileobj=io.BytesIO(b"".join(p.read_bytes() for p in parts)), mode="r:gz") as tgz:
+        names = set(tgz.getnames())
+        policy = tgz.extractfile("runs/big/policy.npz").read()
+    assert {"runs/big/config.json", "runs/big/metrics.csv"} <= names, sorted(names)
+    assert policy == (tmp_path / "runs/big/policy.npz").read_bytes()
+    assert not list(out.glob("*.tmp"))
+
+
 def test_piece_cut_at_its_limit_still_packs_the_run(tmp_path):
     """A run longer than LIM is stopped by `timeout` (rc 124), and what it wrote comes back."""
     out = tmp_path / "out"
@@ -71,6 +91,7 @@ def test_piece_cut_at_its_limit_still_packs_the_run(tmp_path):
     (["n", "runs/n"], {"LIM": "soon"}, "LIM must be whole seconds >= 60; got 'soon'"),
     (["n", "runs/n"], {"LIM": "30"}, "LIM must be whole seconds >= 60; got '30'"),
     (["a b", "runs/n"], {"LIM": "300"}, "NAME must be letters"),
+    (["n", "runs/n"], {"LIM": "300", "PART_BYTES": "15M"}, "PART_BYTES must be whole bytes >= 1024; got '15M'"),
 ])
 def test_piece_usage_errors(tmp_path, args, env, needle):
     out = tmp_path / "out"
