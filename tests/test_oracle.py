@@ -144,6 +144,7 @@ def test_policy_seed_compares_one_training_seed(tmp_path):
 
     drive, stand = compare(0), compare(1)
     assert (drive["easy"]["policy"]["CR"], stand["easy"]["policy"]["CR"]) == (100.0, 0.0)
+    assert len(drive["easy"]["failed_trials"]) == round(4 * (100.0 - drive["easy"]["SR"]) / 100.0)
     assert drive["easy"]["policy"]["trials"] == 2 and drive["easy"]["policy"]["seeds"] == 2
     assert (drive["provenance"]["policy_seed"], stand["provenance"]["policy_seed"]) == (0, 1)
 
@@ -160,3 +161,10 @@ def test_cli_writes_results_with_provenance(tmp_path):
     assert easy["policy"]["trials"] == 2 and easy["joint"]["policy_failed"] <= 2
     prov = res["provenance"]
     assert prov["oracle"]["cells"] == 32 and prov["policy"] == "seanav_base" and "commit" in prov
+    # in 1 s no 6 m goal is reached: both trials are listed, on failures' fingerprint of the suite
+    assert easy["SR"] == 0.0 and easy["failed_trials"] == [{"seed": 0, "trial": 0}, {"seed": 0, "trial": 1}]
+    from seanav_jax.experiments import evaluate, failures
+    from seanav_jax.io.policy import load_policy, policy_path
+    cfg = load_policy(policy_path("seanav_base"))[1]
+    scenes, trials, _ = evaluate.difficulty_suites("easy", 2, 1, cfg.env.scene)
+    assert easy["suite_sha"] == failures.suite_fingerprint(*failures.flat_seeds(jax.device_get((scenes, trials))))

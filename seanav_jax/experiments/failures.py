@@ -28,10 +28,15 @@ Every trial (success or not) is also binned by its detour ratio, the shortest pa
 0.3 m disc that the arenas' reachability check uses (``occupancy.geodesic_length``) over the
 straight start-goal distance: ``by_detour`` gives the trials and SR of each bin. A reactive
 policy that must find a long way round shows it there.
+
+``failed_trials`` lists each failure (evaluation seed, trial index, detour ratio, end_near,
+frozen), and ``suite_sha`` fingerprints the arenas and trials, so that
+``experiments.failure_overlap`` can tell which trials several policies fail alike.
 """
 from __future__ import annotations
 
 import functools
+import hashlib
 import json
 import sys
 import time
@@ -84,6 +89,11 @@ def frozen_mask(success, positions, freeze_steps: int) -> np.ndarray:
     return ~np.asarray(success, bool) & (moved < 0.1)
 
 
+def end_kinds(end_sdf, kinds, near: float) -> list[str]:
+    """``end_kind`` of every trial: end_sdf, kinds (T, K) -> T names from END_KINDS."""
+    return [end_kind(end_sdf[i], kinds[i], near) for i in range(len(end_sdf))]
+
+
 def classify(success, collided, positions, end_sdf, kinds, *, freeze_steps: int, near: float, fell=None) -> dict:
     """Counts of one difficulty's failures.
 
@@ -97,10 +107,36 @@ def classify(success, collided, positions, end_sdf, kinds, *, freeze_steps: int,
     fell = np.zeros_like(success) if fell is None else np.broadcast_to(np.asarray(fell, bool), success.shape)
     failed = ~success
     frozen = frozen_mask(success, positions, freeze_steps)
-    ends = [end_kind(end_sdf[i], kinds[i], near) for i in range(len(success))]
+    ends = end_kinds(end_sdf, kinds, near)
     count = lambda mask: {k: int(sum(1 for i, e in enumerate(ends) if mask[i] and e == k)) for k in END_KINDS}
     return {"trials": int(len(success)), "failures": int(failed.sum()), "frozen": int(frozen.sum()),
             "collided": int((failed & collided).sum()), "fell": int((failed & fell).sum()), "end_near": count(failed), "frozen_end_near": count(frozen)}
+
+
+def failed_trial_list(success, frozen, ends, ratios, trials_per_seed: int) -> list[dict]:
+    """One {"seed", "trial", "detour", "end_near", "frozen"} per failed trial, in order.
+
+    success, frozen, ratios: (S * N,) seed-major as ``flat_seeds`` gives them (seed = i // N,
+    trial = i % N for N = trials_per_seed); ends: S * N names. "detour" is rounded to 3
+    places, None where no path exists."""
+    out = []
+    for i in np.flatnonzero(~np.asarray(success, bool)):
+        r = float(ratios[i])
+        out.append({"seed": int(i // trials_per_seed), "trial": int(i % trials_per_seed),
+                    "detour": round(r, 3) if np.isfinite(r) else None, "end_near": ends[i], "frozen": bool(frozen[i])})
+    return out
+
+
+def suite_fingerprint(scenes, trials) -> str:
+    """16 hex digits of SHA-256 over the arenas' obstacles and the trials' starts and goals
+    (host arrays, any leading axes): equal for the same suites, whatever policy ran them."""
+    h = hashlib.sha256()
+    obs = scenes.obstacles
+    for x in (obs.center, obs.half, obs.yaw, obs.is_circle, obs.active, scenes.half_size, trials.start, trials.goal):
+        a = np.asarray(x)
+        h.update(str(a.shape).encode())
+        h.update(np.ascontiguousarray(a.astype(np.float32)).tobytes())
+    return h.hexdigest()[:16]
 
 
 def detour_labels(edges=DETOUR_EDGES) -> list[str]:
@@ -233,8 +269,11 @@ def failure_report(params, cfg, difficulties, trials: int, seeds: int, horizon_s
         frozen = frozen_mask(success, xy, freeze_steps)
         view = frozen_view(frozen, np.exp(obs.rays[:, -1]), obs.goal, cmd[:, -freeze_steps:],
                            fov=cfg.env.sensor.fov, head_sweep_m=head_sweep(cfg))
+        ratios = detour_ratios(host_scenes, host_trials)
         out[d] = {"SR": round(100.0 * float(np.mean(success)), 2), "seeds": seeds, **counts, "frozen_view": view,
-                  "by_detour": sr_by_detour(success, detour_ratios(host_scenes, host_trials))}
+                  "by_detour": sr_by_detour(success, ratios),
+                  "suite_sha": suite_fingerprint(host_scenes, host_trials),
+                  "failed_trials": failed_trial_list(success, frozen, end_kinds(end_sdf, kinds, near), ratios, trials)}
     return out
 
 

@@ -124,16 +124,23 @@ def evaluate_oracle(cfg: TrainConfig, ocfg: OracleConfig, suites: dict, seed: in
     """Every suite name -> (scenes, trials, stats) under the path follower, summarised as
     ``evaluate.summarize`` does (SR/CR/TR over seeds, m/s), with ``planned`` (% of trials
     with a path). ``policy``: params (P, ...) evaluated on the same trials with ``evaluate``'s
-    runner, adding its summary and ``joint_counts``."""
+    runner, adding its summary and ``joint_counts``. ``failed_trials`` lists the follower's
+    failures as {"seed", "trial"} and ``suite_sha`` fingerprints the suite, as ``failures``
+    writes them, for ``failure_overlap --oracle``."""
     from seanav_jax.experiments.evaluate import make_trial_runner, summarize
+    from seanav_jax.experiments.failures import flat_seeds, suite_fingerprint
 
     oracle_run = make_oracle_runner(cfg, ocfg, horizon_s)
     policy_run = None if policy is None else make_trial_runner(cfg, horizon_s)
     results = {}
     for name, (scenes, trials, stats) in suites.items():
         outcome, planned = oracle_run(scenes, trials, seed)
+        n = trials.goal.shape[1]
+        failed = np.flatnonzero(~np.asarray(outcome.success, bool).reshape(-1))
         results[name] = {**summarize(outcome), "planned": round(100.0 * float(planned.mean()), 2),
-                         "scene_stats": stats}
+                         "scene_stats": stats,
+                         "suite_sha": suite_fingerprint(*flat_seeds(jax.device_get((scenes, trials)))),
+                         "failed_trials": [{"seed": int(i // n), "trial": int(i % n)} for i in failed]}
         if policy is not None:
             s = trials.goal.shape[0]
             p = jax.tree.map(lambda x: x[jnp.arange(s) % jax.tree.leaves(policy)[0].shape[0]], policy)
