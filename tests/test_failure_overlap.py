@@ -15,9 +15,10 @@ BINS = {"<1.1": {"trials": 3}, "1.1-1.3": {"trials": 2}, "1.3-1.6": {"trials": 0
 
 
 def _entry(failed, sha="abc", trials=6):
-    """A failures entry over 2 seeds x 3 trials; failed: (seed, trial, detour, end, frozen)."""
+    """A failures entry over 2 seeds x 3 trials; failed: (seed, trial, detour, end, frozen),
+    looping wherever not frozen."""
     return {"trials": trials, "suite_sha": sha, "by_detour": BINS,
-            "failed_trials": [{"seed": s, "trial": t, "detour": d, "end_near": e, "frozen": f}
+            "failed_trials": [{"seed": s, "trial": t, "detour": d, "end_near": e, "frozen": f, "looping": not f}
                               for s, t, d, e, f in failed]}
 
 
@@ -31,7 +32,7 @@ def test_overlap_by_hand():
     assert r["failed_by"] == {0: 2, 1: 2, 2: 0, 3: 2} and r["union"] == 4
     assert [(t["seed"], t["trial"]) for t in r["every"]] == [(0, 1), (1, 0)]
     assert r["every"][0]["end_near"] == {"a": "obstacle", "b": "trap", "c": "obstacle"}
-    assert [t["frozen_by"] for t in r["every"]] == [1, 2]
+    assert [t["frozen_by"] for t in r["every"]] == [1, 2] and [t["looping_by"] for t in r["every"]] == [2, 1]
     assert r["every_by_detour"] == {"<1.1": {"trials": 3, "every": 1}, "1.1-1.3": {"trials": 2, "every": 0},
                                     "1.3-1.6": {"trials": 0, "every": 0}, ">=1.6": {"trials": 1, "every": 1}}
 
@@ -48,6 +49,7 @@ def test_failure_report_lists_each_failure_and_fingerprints_its_suites(tmp_path)
     listed = [(f["seed"], f["trial"], f["frozen"]) for f in e["failed_trials"]]
     assert listed == [(0, 0, False), (0, 1, False), (1, 0, True), (1, 1, True)]
     assert sum(f["frozen"] for f in e["failed_trials"]) == e["frozen"]
+    assert sum(f["looping"] for f in e["failed_trials"]) == e["looping"] == 0  # 2 s: nobody loops
     assert {f["end_near"] for f in e["failed_trials"]} <= set(failures.END_KINDS)
     assert all(f["detour"] is None or f["detour"] >= 0.99 for f in e["failed_trials"])
 
@@ -60,9 +62,23 @@ def test_failure_report_lists_each_failure_and_fingerprints_its_suites(tmp_path)
 
 def test_failed_trial_list_by_hand():
     listed = failures.failed_trial_list(np.array([True, False, False, True]), np.array([False, False, True, False]),
-                                        ["open", "trap", "obstacle", "open"], np.array([1.0, 1.23456, np.inf, 2.0]), 2)
-    assert listed == [{"seed": 0, "trial": 1, "detour": 1.235, "end_near": "trap", "frozen": False},
-                      {"seed": 1, "trial": 0, "detour": None, "end_near": "obstacle", "frozen": True}]
+                                        np.array([False, True, False, False]), ["open", "trap", "obstacle", "open"],
+                                        np.array([1.0, 1.23456, np.inf, 2.0]), 2)
+    assert listed == [{"seed": 0, "trial": 1, "detour": 1.235, "end_near": "trap", "frozen": False, "looping": True},
+                      {"seed": 1, "trial": 0, "detour": None, "end_near": "obstacle", "frozen": True, "looping": False}]
+
+
+def test_looping_mask_by_hand():
+    """Over the last 4 samples: back and forth (3 m of path, 1 m on) loops; straight on, a
+    success, a frozen trial and a short shuffle (0.6 m of path) do not."""
+    back_forth = [[0, 0], [1, 0], [0, 0], [1, 0]]
+    straight = [[0, 0], [1, 0], [2, 0], [3, 0]]
+    shuffle = [[0, 0], [0.2, 0], [0, 0], [0.2, 0]]
+    early = [[9, 9], [9, 9]]  # samples before the window do not count
+    pos = np.array([early + back_forth, early + straight, early + back_forth, early + back_forth, early + shuffle], float)
+    m = failures.looping_mask([False, False, True, False, False], pos, [False, False, False, True, False], window_steps=3)
+    np.testing.assert_array_equal(m, [True, False, False, False, False])
+    assert failures.looping_mask([False], pos[:1], [False], window_steps=3, ratio=3.5).tolist() == [False]
 
 
 def test_with_oracle_by_hand():
@@ -84,7 +100,7 @@ def test_main_writes_the_overlap_with_provenance(tmp_path, capsys):
     r = json.loads(out.read_text())
     assert r["hard"]["failed_by"] == {"0": 4, "1": 1, "2": 1} and r["hard"]["failures"] == {"a": 1, "b": 2}
     assert r["provenance"]["reports"] == {"a": str(paths[0]), "b": str(paths[1])} and "commit" in r["provenance"]
-    assert "seed 0 trial   1: detour 1.05, ends near obstacle, trap; frozen in 1 of 2" in capsys.readouterr().out
+    assert "seed 0 trial   1: detour 1.05, ends near obstacle, trap; frozen in 1, looping in 1 of 2" in capsys.readouterr().out
 
 
 @pytest.mark.parametrize("files, extra, says", [
@@ -92,6 +108,9 @@ def test_main_writes_the_overlap_with_provenance(tmp_path, capsys):
     ({"a": _entry([]), "b": _entry([], sha="xyz")}, [], "b.json's hard trials are not"),
     ({"a": _entry([]), "b": _entry([], trials=9)}, [], "suite abc x 9 against abc x 6"),
     ({"a": _entry([]), "b": {k: v for k, v in _entry([]).items() if k != "failed_trials"}}, [],
+     "was written before failures listed its failed trials"),
+    ({"a": _entry([]), "b": {**_entry([]), "failed_trials": [{"seed": 0, "trial": 0, "detour": 1.0,
+                                                             "end_near": "open", "frozen": False}]}}, [],
      "was written before failures listed its failed trials"),
     ({"a": _entry([]), "b": _entry([])}, ["--names", "x"], "--names gives 1 names for 2 reports"),
     ({"a": _entry([]), "b": _entry([])}, ["--names", "x,x"], "must be distinct"),

@@ -39,8 +39,8 @@ def overlap(entries: dict[str, dict]) -> dict:
 
     Returns trials (every seed's together), failures per name, failed_by ({k: trials that
     exactly k of the n names fail}, k = 0..n), union (failed by any), and every (the trials
-    all fail, sorted: seed, trial, detour, end_near per name, frozen_by: how many names froze
-    there), with every_by_detour: {bin: {"trials", "every"}} from the first entry's bins."""
+    all fail, sorted: seed, trial, detour, end_near per name, frozen_by and looping_by: how
+    many names froze or looped there), with every_by_detour: {bin: {"trials", "every"}} from the first entry's bins."""
     from seanav_jax.experiments.failures import DETOUR_EDGES, detour_labels
 
     names = list(entries)
@@ -58,7 +58,8 @@ def overlap(entries: dict[str, dict]) -> dict:
         first = by_key[names[0]][k]
         every.append({"seed": k[0], "trial": k[1], "detour": first["detour"],
                       "end_near": {n: by_key[n][k]["end_near"] for n in names},
-                      "frozen_by": sum(by_key[n][k]["frozen"] for n in names)})
+                      "frozen_by": sum(by_key[n][k]["frozen"] for n in names),
+                      "looping_by": sum(by_key[n][k]["looping"] for n in names)})
     labels = detour_labels(DETOUR_EDGES)
     ratios = np.array([np.inf if t["detour"] is None else t["detour"] for t in every])
     bins = np.digitize(ratios, DETOUR_EDGES) if len(every) else np.zeros(0, int)
@@ -109,7 +110,8 @@ def load_entries(paths, names, difficulty: str) -> dict[str, dict]:
             have = ", ".join(k for k in report if k != "provenance") or "none"
             fail(f"{path} has no {difficulty} entry; it has: {have}", PROG)
         entry = report[difficulty]
-        if "failed_trials" not in entry or "suite_sha" not in entry:
+        listed = entry.get("failed_trials")
+        if listed is None or "suite_sha" not in entry or any("looping" not in f for f in listed):
             fail(f"{path} was written before failures listed its failed trials; run "
                  "python -m seanav_jax.experiments.failures again for it", PROG)
         if first is None:
@@ -138,7 +140,7 @@ def format_overlap(r: dict) -> str:
         detour = "no path" if t["detour"] is None else f"{t['detour']:.2f}"
         follower = "" if "oracle" not in t else f"; follower {'completes' if t['oracle'] else 'fails'}"
         lines.append(f"  seed {t['seed']} trial {t['trial']:3d}: detour {detour}, ends near {ends}; "
-                     f"frozen in {t['frozen_by']} of {n}{follower}")
+                     f"frozen in {t['frozen_by']}, looping in {t['looping_by']} of {n}{follower}")
     return "\n".join(lines)
 
 

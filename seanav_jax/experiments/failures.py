@@ -9,6 +9,9 @@ The trials are ``evaluate``'s (same arenas, same policy seeds, same rollout nois
 not reach the goal. Each failure is counted as:
 
   frozen     it moved less than 0.1 m over the last --freeze-s seconds of the horizon;
+  looping    not frozen, it went at least LOOP_MIN_PATH m over the last LOOP_WINDOW_S seconds
+             but ended within a LOOP_RATIO-th of that path from where the window began: back
+             and forth, the limit cycle of a reactive policy that returns to the same dead end;
   end_near   what the trunk centre's nearest surface at the end is, within --near m: a trap
              wall (a thin wall segment of the arena's U/L traps), another obstacle (box or
              pillar), the arena's outer wall, or nothing ("open");
@@ -30,7 +33,7 @@ straight start-goal distance: ``by_detour`` gives the trials and SR of each bin.
 policy that must find a long way round shows it there.
 
 ``failed_trials`` lists each failure (evaluation seed, trial index, detour ratio, end_near,
-frozen), and ``suite_sha`` fingerprints the arenas and trials, so that
+frozen, looping), and ``suite_sha`` fingerprints the arenas and trials, so that
 ``experiments.failure_overlap`` can tell which trials several policies fail alike.
 """
 from __future__ import annotations
@@ -58,6 +61,9 @@ TRAP_HALF_THICKNESS = 0.06  # m: trap segments are 0.1 m walls; boxes are at lea
 SAMPLE_EVERY = 10  # control steps between logged positions
 DETOUR_EDGES = (1.1, 1.3, 1.6)  # bins of geodesic / straight distance: [1, 1.1), [1.1, 1.3), ...
 DETOUR_RADIUS = 0.3  # m, as scenes.eval_arena's reachability check
+LOOP_WINDOW_S = 10.0  # s: the window over which a failure's path is set against its net displacement
+LOOP_MIN_PATH = 2.0  # m: less than this over the window is slow or stuck, not looping
+LOOP_RATIO = 3.0  # path / net displacement over the window at which a failure counts as looping
 
 
 def obstacle_kinds(obstacles: Obstacles, n_walls: int) -> np.ndarray:
@@ -89,6 +95,17 @@ def frozen_mask(success, positions, freeze_steps: int) -> np.ndarray:
     return ~np.asarray(success, bool) & (moved < 0.1)
 
 
+def looping_mask(success, positions, frozen, window_steps: int, min_path: float = LOOP_MIN_PATH,
+                 ratio: float = LOOP_RATIO) -> np.ndarray:
+    """(T,) bool: failed, not frozen trials whose path over the last ``window_steps`` logged
+    samples of positions (T, M, 2) m is at least ``min_path`` m and at least ``ratio`` times
+    the net displacement over the same samples."""
+    pos = np.asarray(positions, np.float64)[:, -1 - min(window_steps, np.shape(positions)[1] - 1):]
+    path = np.linalg.norm(np.diff(pos, axis=1), axis=-1).sum(axis=1)
+    net = np.linalg.norm(pos[:, -1] - pos[:, 0], axis=-1)
+    return ~np.asarray(success, bool) & ~np.asarray(frozen, bool) & (path >= min_path) & (ratio * net <= path)
+
+
 def end_kinds(end_sdf, kinds, near: float) -> list[str]:
     """``end_kind`` of every trial: end_sdf, kinds (T, K) -> T names from END_KINDS."""
     return [end_kind(end_sdf[i], kinds[i], near) for i in range(len(end_sdf))]
@@ -113,17 +130,18 @@ def classify(success, collided, positions, end_sdf, kinds, *, freeze_steps: int,
             "collided": int((failed & collided).sum()), "fell": int((failed & fell).sum()), "end_near": count(failed), "frozen_end_near": count(frozen)}
 
 
-def failed_trial_list(success, frozen, ends, ratios, trials_per_seed: int) -> list[dict]:
-    """One {"seed", "trial", "detour", "end_near", "frozen"} per failed trial, in order.
+def failed_trial_list(success, frozen, looping, ends, ratios, trials_per_seed: int) -> list[dict]:
+    """One {"seed", "trial", "detour", "end_near", "frozen", "looping"} per failed trial, in order.
 
-    success, frozen, ratios: (S * N,) seed-major as ``flat_seeds`` gives them (seed = i // N,
-    trial = i % N for N = trials_per_seed); ends: S * N names. "detour" is rounded to 3
-    places, None where no path exists."""
+    success, frozen, looping, ratios: (S * N,) seed-major as ``flat_seeds`` gives them
+    (seed = i // N, trial = i % N for N = trials_per_seed); ends: S * N names. "detour" is
+    rounded to 3 places, None where no path exists."""
     out = []
     for i in np.flatnonzero(~np.asarray(success, bool)):
         r = float(ratios[i])
         out.append({"seed": int(i // trials_per_seed), "trial": int(i % trials_per_seed),
-                    "detour": round(r, 3) if np.isfinite(r) else None, "end_near": ends[i], "frozen": bool(frozen[i])})
+                    "detour": round(r, 3) if np.isfinite(r) else None, "end_near": ends[i],
+                    "frozen": bool(frozen[i]), "looping": bool(looping[i])})
     return out
 
 
@@ -245,13 +263,15 @@ def _failure_runner(cfg, horizon_s: float, action_noise: float):
 def failure_report(params, cfg, difficulties, trials: int, seeds: int, horizon_s: float, seed: int,
                    freeze_s: float, near: float, action_noise: float = 0.0, arena_gap: float = ARENA_GAP,
                    traps: int | None = None) -> dict:
-    """Per difficulty: SR (%) and ``classify``'s counts, summed over the evaluation seeds."""
+    """Per difficulty: SR (%), ``classify``'s counts and the looping failures' count, summed
+    over the evaluation seeds, with ``by_detour``, ``suite_sha`` and ``failed_trials``."""
     from seanav_jax.envs import geometry
     from seanav_jax.envs.scenes import N_WALLS
     from seanav_jax.experiments.evaluate import difficulty_suites
 
     run = failure_runner(cfg, horizon_s, action_noise)
     freeze_steps = max(1, int(round(freeze_s / cfg.env.dt / SAMPLE_EVERY)))
+    loop_steps = max(1, int(round(LOOP_WINDOW_S / cfg.env.dt / SAMPLE_EVERY)))
     n_policy = jax.tree.leaves(params)[0].shape[0]
     p = jax.tree.map(lambda x: x[jnp.arange(seeds) % n_policy], params)
     sdf = jax.jit(jax.vmap(jax.vmap(geometry.obstacle_sdf)))
@@ -267,24 +287,28 @@ def failure_report(params, cfg, difficulties, trials: int, seeds: int, horizon_s
             (outcome.success, outcome.collided, xy, cmd, end_sdf, fell, obs))
         counts = classify(success, collided, xy, end_sdf, kinds, freeze_steps=freeze_steps, near=near, fell=fell)
         frozen = frozen_mask(success, xy, freeze_steps)
+        looping = looping_mask(success, xy, frozen, loop_steps)
         view = frozen_view(frozen, np.exp(obs.rays[:, -1]), obs.goal, cmd[:, -freeze_steps:],
                            fov=cfg.env.sensor.fov, head_sweep_m=head_sweep(cfg))
         ratios = detour_ratios(host_scenes, host_trials)
-        out[d] = {"SR": round(100.0 * float(np.mean(success)), 2), "seeds": seeds, **counts, "frozen_view": view,
+        out[d] = {"SR": round(100.0 * float(np.mean(success)), 2), "seeds": seeds, **counts,
+                  "looping": int(looping.sum()), "frozen_view": view,
                   "by_detour": sr_by_detour(success, ratios),
                   "suite_sha": suite_fingerprint(host_scenes, host_trials),
-                  "failed_trials": failed_trial_list(success, frozen, end_kinds(end_sdf, kinds, near), ratios, trials)}
+                  "failed_trials": failed_trial_list(success, frozen, looping, end_kinds(end_sdf, kinds, near),
+                                                     ratios, trials)}
     return out
 
 
 def format_report(report: dict) -> str:
-    lines = [f"{'':<8}{'SR':>7}{'fail':>6}{'frozen':>8}{'collided':>10}{'fell':>6}  failures ending near: "
+    lines = [f"{'':<8}{'SR':>7}{'fail':>6}{'frozen':>8}{'looping':>9}{'collided':>10}{'fell':>6}  failures ending near: "
              + ", ".join(END_KINDS) + "  (frozen ones)"]
     for d, r in report.items():
         if d == "provenance":
             continue
         near = " / ".join(f"{r['end_near'][k]} ({r['frozen_end_near'][k]})" for k in END_KINDS)
-        lines.append(f"{d:<8}{r['SR']:7.2f}{r['failures']:6d}{r['frozen']:8d}{r['collided']:10d}{r['fell']:6d}  {near}")
+        lines.append(f"{d:<8}{r['SR']:7.2f}{r['failures']:6d}{r['frozen']:8d}{r['looping']:9d}{r['collided']:10d}"
+                     f"{r['fell']:6d}  {near}")
     for d, r in report.items():
         v = r.get("frozen_view") if d != "provenance" else None
         if v and v["frozen"]:
