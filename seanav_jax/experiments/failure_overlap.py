@@ -19,6 +19,7 @@ from __future__ import annotations
 import json
 import sys
 import time
+from collections import Counter
 from pathlib import Path
 
 import numpy as np
@@ -46,10 +47,7 @@ def overlap(entries: dict[str, dict]) -> dict:
     names = list(entries)
     trials = entries[names[0]]["trials"]
     keys = {n: trial_keys(e) for n, e in entries.items()}
-    count: dict[tuple[int, int], int] = {}
-    for ks in keys.values():
-        for k in ks:
-            count[k] = count.get(k, 0) + 1
+    count = Counter(k for ks in keys.values() for k in ks)
     failed_by = {k: sum(1 for c in count.values() if c == k) for k in range(1, len(names) + 1)}
     failed_by = {0: trials - len(count), **failed_by}
     by_key = {n: {(f["seed"], f["trial"]): f for f in e["failed_trials"]} for n, e in entries.items()}
@@ -73,7 +71,7 @@ def overlap(entries: dict[str, dict]) -> dict:
 def with_oracle(result: dict, oracle_entry: dict) -> dict:
     """``overlap``'s result with "oracle" (True: the follower completed it) on each trial of
     "every" and "oracle_completes_every", their count."""
-    missed = {(f["seed"], f["trial"]) for f in oracle_entry["failed_trials"]}
+    missed = trial_keys(oracle_entry)
     every = [{**t, "oracle": (t["seed"], t["trial"]) not in missed} for t in result["every"]]
     return {**result, "every": every, "oracle_completes_every": sum(t["oracle"] for t in every),
             "oracle_failures": len(missed)}
