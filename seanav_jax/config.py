@@ -94,10 +94,27 @@ class SensorConfig:
     # more than progress_eps (s), a Bug planner's memory for leaving local minima. Base tier only.
     progress_memory: bool = False
     progress_eps: float = 0.05  # m
+    # Beyond the paper (envs/visit_memory.py): the policy also observes how many of the
+    # episode's breadcrumbs (its position every visit_period steps, the last visit_slots of
+    # them) lie within visit_radius in each of visit_sectors sectors around its heading, and
+    # within visit_here of it, a memory against driving in loops. Base tier only.
+    visit_memory: bool = False
+    visit_sectors: int = 8
+    visit_radius: float = 2.5  # m: about a detour room's obstacle, 2.5 s at 1 m/s
+    visit_here: float = 0.5  # m: the crumb spacing at 1 m/s; closer crumbs have no useful bearing
+    visit_period: int = 25  # control steps between crumbs (0.5 s at 50 Hz)
+    visit_slots: int = 64  # crumbs kept: 32 s, longer than an evaluation trial (20 s)
 
     def __post_init__(self):
         if self.progress_eps <= 0.0:
             raise ValueError(f"progress_eps={self.progress_eps!r} m; valid: > 0")
+        for name in ("visit_sectors", "visit_period", "visit_slots"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+                raise ValueError(f"{name}={value!r}; valid: a whole number >= 1")
+        if not 0.0 < self.visit_here < self.visit_radius:
+            raise ValueError(f"visit_here={self.visit_here!r} m, visit_radius={self.visit_radius!r} m; "
+                             "valid: 0 < visit_here < visit_radius")
 
 
 @dataclass(frozen=True)

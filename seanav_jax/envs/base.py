@@ -30,7 +30,8 @@ import numpy as np
 from mujoco import mjx
 
 from seanav_jax.config import ActionLossConfig, EnvConfig
-from seanav_jax.envs import curriculum, geometry, path_guide, progress_memory, randomization, sensors, termination
+from seanav_jax.envs import (curriculum, geometry, path_guide, progress_memory, randomization, sensors, termination,
+                             visit_memory)
 from seanav_jax.envs.assets import base_trunk_mjcf
 from seanav_jax.envs.types import Observation, Obstacles, Scene, Transition, Trial
 from seanav_jax.rewards.table import RewardInputs, weighted_terms
@@ -54,6 +55,8 @@ class EnvState(NamedTuple):
     with ``reward.guide_path``, all inf in a room drawn without one; None without it.
     progress: (2,) = (best goal distance m, s since it fell) with ``sensor.progress_memory``
     (``envs/progress_memory.py``); None without it.
+    crumbs: (M, 2) m, the episode's last breadcrumbs (``envs/visit_memory.py``) with
+    ``sensor.visit_memory``; None without it.
     """
 
     data: mjx.Data
@@ -75,6 +78,7 @@ class EnvState(NamedTuple):
     key: jax.Array
     path: jax.Array | None = None
     progress: jax.Array | None = None
+    crumbs: jax.Array | None = None
 
 
 class Progress(NamedTuple):
@@ -199,13 +203,14 @@ class BaseNavEnv:
         progress = None
         if cfg.sensor.progress_memory:
             progress = progress_memory.initial_progress(jnp.linalg.norm(goal - start[:2]))
+        crumbs = visit_memory.initial_crumbs(cfg.sensor.visit_slots) if cfg.sensor.visit_memory else None
         return EnvState(
             data=data, scene=scene, goal=goal, obs=obs, prev_action=prev_action,
             pos_hist=jnp.tile(start[:2], (s, 1)), yaw_rate_hist=jnp.zeros(s),
             step=jnp.int32(0), dwell=jnp.int32(0), dynamics=dynamics,
             collided=jnp.bool_(False), reached=jnp.bool_(False),
             spare_scene=scene, spare_trial=Trial(start, goal, path), spare_fresh=jnp.bool_(False),
-            level=jnp.int32(0), key=k_next, path=path, progress=progress,
+            level=jnp.int32(0), key=k_next, path=path, progress=progress, crumbs=crumbs,
         )
 
     def refresh_spares(self, states: EnvState, key: jax.Array) -> EnvState:
@@ -358,6 +363,7 @@ class BaseNavEnv:
             proprio=jnp.tile(proprio_frame, (cfg.sensor.proprio_history, 1)),
             goal=sensors.world_to_body(goal - start[:2], start[2]),
             memory=jnp.zeros(progress_memory.MEMORY_SIZE) if cfg.sensor.progress_memory else None,
+            visits=jnp.zeros(cfg.sensor.visit_sectors + 1) if cfg.sensor.visit_memory else None,
         )
 
     def _progress(self, state, pos: jax.Array, yaw_rate: jax.Array) -> "Progress":
@@ -389,21 +395,30 @@ class BaseNavEnv:
         return terminated, termination.time_truncated(pr.step, self.episode_steps) & ~terminated
 
     def _next_obs(self, state, pr: "Progress", key: jax.Array, dist: jax.Array, proprio_frame: jax.Array,
-                  yaw: jax.Array, progress: jax.Array | None = None) -> Observation:
+                  yaw: jax.Array, progress: jax.Array | None = None, crumbs: jax.Array | None = None,
+                  pos: jax.Array | None = None) -> Observation:
         """The next observation: rays (noisy, log-scaled), the body-frame goal and (with
-        ``progress``, the state's after this step) the progress memory refreshed every
-        ``sensor.ray_period`` steps, ``proprio_frame`` pushed every step."""
+        ``progress``, the state's after this step) the progress memory and (with ``crumbs``,
+        the state's after this step, and the position ``pos`` (2,) m) the visit counts
+        refreshed every ``sensor.ray_period`` steps, ``proprio_frame`` pushed every step."""
         cfg = self.cfg
         refresh = pr.step % cfg.sensor.ray_period == 0
         ray_frame = self._ray_frame(key, dist)
         memory = None
         if progress is not None:
             memory = jnp.where(refresh, progress_memory.memory_observation(progress, pr.goal_dist), state.obs.memory)
+        visits = None
+        if crumbs is not None:
+            s = cfg.sensor
+            now = visit_memory.visit_counts(crumbs, jnp.concatenate([pos, yaw[None]]), s.visit_sectors,
+                                            s.visit_radius, s.visit_here)
+            visits = jnp.where(refresh, now, state.obs.visits)
         return Observation(
             rays=jnp.where(refresh, sensors.push_history(state.obs.rays, ray_frame), state.obs.rays),
             proprio=sensors.push_history(state.obs.proprio, proprio_frame),
             goal=jnp.where(refresh, sensors.world_to_body(pr.to_goal, yaw), state.obs.goal),
             memory=memory,
+            visits=visits,
         )
 
     # ------------------------------------------------------------------ step
@@ -454,7 +469,12 @@ class BaseNavEnv:
         progress = None
         if cfg.sensor.progress_memory:
             progress = progress_memory.update_progress(state.progress, pr.goal_dist, cfg.dt, cfg.sensor.progress_eps)
-        obs = self._next_obs(state, pr, k_ray, dist, self._proprio(k_prop, command, v_body, yaw_rate), yaw, progress)
+        crumbs = None
+        if cfg.sensor.visit_memory:
+            crumbs = jnp.where(pr.step % cfg.sensor.visit_period == 0, visit_memory.drop_crumb(state.crumbs, pos),
+                               state.crumbs)
+        obs = self._next_obs(state, pr, k_ray, dist, self._proprio(k_prop, command, v_body, yaw_rate), yaw, progress,
+                             crumbs, pos)
         collided = state.collided | collision_expanded
         reached = state.reached | pr.inside
         new_state = EnvState(
@@ -462,7 +482,7 @@ class BaseNavEnv:
             pos_hist=pr.pos_hist, yaw_rate_hist=pr.yaw_rate_hist, step=pr.step, dwell=pr.dwell,
             dynamics=state.dynamics, collided=collided, reached=reached,
             spare_scene=state.spare_scene, spare_trial=state.spare_trial, spare_fresh=state.spare_fresh,
-            level=state.level, key=k_next, path=state.path, progress=progress,
+            level=state.level, key=k_next, path=state.path, progress=progress, crumbs=crumbs,
         )
         metrics = self._task_metrics(pr, collision, collision_expanded, inputs.speed, collided, reached, blowup)
         transition = Transition(

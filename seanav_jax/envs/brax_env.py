@@ -22,10 +22,11 @@ from seanav_jax.envs.types import Observation
 
 
 def flatten_observation(obs: Observation) -> jax.Array:
-    """(..., H_rho*31 + H_i*12 + 2 [+ 2 with the progress memory]) vector of an Observation."""
+    """(..., H_rho*31 + H_i*12 + 2 [+ 2 with the progress memory] [+ K + 1 with the visit
+    memory]) vector of an Observation."""
     lead = obs.goal.shape[:-1]
-    memory = [] if obs.memory is None else [obs.memory]
-    return jnp.concatenate([obs.rays.reshape(lead + (-1,)), obs.proprio.reshape(lead + (-1,)), obs.goal, *memory], axis=-1)
+    extra = [x for x in (obs.memory, obs.visits) if x is not None]
+    return jnp.concatenate([obs.rays.reshape(lead + (-1,)), obs.proprio.reshape(lead + (-1,)), obs.goal, *extra], axis=-1)
 
 
 class BraxNavEnv(Env):

@@ -164,6 +164,8 @@ class LeggedNavEnv(BaseNavEnv):
             raise ValueError("reward.guide_path=true is a base-tier option; the legged tier guides along the straight line")
         if cfg.sensor.progress_memory:
             raise ValueError("sensor.progress_memory=true is a base-tier option; the legged tier observes no progress memory")
+        if cfg.sensor.visit_memory:
+            raise ValueError("sensor.visit_memory=true is a base-tier option; the legged tier observes no visit memory")
         if loco_params is None:
             raise ValueError("LeggedNavEnv needs the walker's params (load_walker, or random_walker in tests)")
         if abs(loco_cfg.env.dt - cfg.dt) > 1e-9:

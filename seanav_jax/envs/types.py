@@ -84,12 +84,16 @@ class Observation(NamedTuple):
     memory: (..., 2) = (m behind the episode's least goal distance, s since it last fell),
     refreshed with the goal, with ``sensor.progress_memory`` (``envs/progress_memory.py``);
     None without it.
+    visits: (..., K + 1) counts of the episode's breadcrumbs per sector around the heading and
+    within ``visit_here`` m, refreshed with the goal, with ``sensor.visit_memory``
+    (``envs/visit_memory.py``); None without it.
     """
 
     rays: jax.Array
     proprio: jax.Array
     goal: jax.Array
     memory: jax.Array | None = None
+    visits: jax.Array | None = None
 
 
 class Transition(NamedTuple):

@@ -244,7 +244,7 @@ def resumed_config(run_dir: Path) -> TrainConfig:
 def initial_params(path: str, trainer, seeds: int, cfg: TrainConfig) -> tuple[dict, dict]:
     """--init-policy: (the file's params for ``seeds`` seeds, leaves (seeds, ...), {"path", "sha256"}
     plus "widened_rays" when the file's ray fan was widened to the run's and "added_memory_inputs"
-    when the run adds the progress memory to a file without it); one-line error
+    when the run adds the progress or visit memory to a file without it); one-line error
     (exit 2) for a bad file or one whose network is not the run's."""
     from seanav_jax.envs.progress_memory import MEMORY_SIZE
     from seanav_jax.io.policy import params_mismatch
@@ -267,12 +267,19 @@ def initial_params(path: str, trainer, seeds: int, cfg: TrainConfig) -> tuple[di
                                       "index": index.tolist()}
             print(f"widening the file's {old.n_rays}-ray fan to the run's {new.n_rays} rays "
                   f"(the new rays start with zero weight)")
-    if problem and new.progress_memory and not old.progress_memory:
-        # A file trained without the progress memory: its features start with zero weight.
-        params = add_memory_inputs(params, MEMORY_SIZE)
+    # Memories the file was trained without: their features (the last inputs, the progress
+    # memory's before the visit memory's) start with zero weight.
+    added = {}
+    if new.progress_memory and not old.progress_memory and not old.visit_memory:
+        added["progress memory"] = MEMORY_SIZE
+    if new.visit_memory and not old.visit_memory:
+        added["visit memory"] = new.visit_sectors + 1
+    if problem and added:
+        n_new = sum(added.values())
+        params = add_memory_inputs(params, n_new)
         problem = params_mismatch(params, like)
-        record["added_memory_inputs"] = MEMORY_SIZE
-        print(f"adding the progress memory's {MEMORY_SIZE} inputs to the file's network (they start with zero weight)")
+        record["added_memory_inputs"] = n_new
+        print(f"adding the {' and the '.join(added)}'s {n_new} inputs to the file's network (they start with zero weight)")
     if problem:
         fail(f"--init-policy {path}: {problem}; the file's network (ppo.network, observation sizes) must be the run's"
              " (or its ray fan a subset of the run's, at the same history)")

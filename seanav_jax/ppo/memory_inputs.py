@@ -1,7 +1,7 @@
-"""Starting a progress-memory network from a policy trained without the memory.
+"""Starting a memory network from a policy trained without the memory.
 
-The progress memory (``sensor.progress_memory``) adds its features at the end of each MLP's
-input (``networks.encode``). ``add_memory_inputs`` gives a policy file's first MLP layers zero
+The progress memory (``sensor.progress_memory``) and the visit memory (``sensor.visit_memory``)
+add their features at the end of each MLP's input (``networks.encode``). ``add_memory_inputs`` gives a policy file's first MLP layers zero
 rows for them, so the network computes exactly what the file's did until training on
 (``train --init-policy``) teaches it to use the memory.
 """

@@ -5,7 +5,8 @@ Each network has its own two history encoders:
   internal encoder: flattened proprio history (H_i * 12) -> z_i (latent, 16)
 and an MLP (``hidden`` = [512, 256, 128], ELU) on
   concat(z_rho, z_i, newest ray frame (R), newest proprio frame (12), goal features (3)),
-  plus the progress memory's features (2) where the observation has one (``obs.memory``).
+  plus the progress memory's features (2) where the observation has one (``obs.memory``),
+  then the visit memory's (K + 1) where it has one (``obs.visits``).
 The actor MLP outputs the mean of the 3 velocity commands (cx m/s, cy m/s, cyaw rad/s);
 its log-std is a state-independent vector. The critic MLP outputs a scalar value.
 
@@ -87,18 +88,26 @@ def memory_features(memory: jax.Array) -> jax.Array:
     return jnp.concatenate([jnp.log1p(memory[..., :1]), memory[..., 1:] / 10.0], axis=-1)
 
 
+def visit_features(visits: jax.Array) -> jax.Array:
+    """(..., K + 1) crumb counts -> (..., K + 1) log1p(counts)."""
+    return jnp.log1p(visits)
+
+
 def _flat_history(x: jax.Array) -> jax.Array:
     """(..., H, D) -> (..., H * D), newest frame last."""
     return x.reshape(x.shape[:-2] + (x.shape[-2] * x.shape[-1],))
 
 
 def encode(net: dict, obs: Observation) -> jax.Array:
-    """Encoders + newest frames + goal features (+ memory features): (..., 2 * latent + R + 12 + 3 [+ 2])."""
+    """Encoders + newest frames + goal features (+ memory features) (+ visit features):
+    (..., 2 * latent + R + 12 + 3 [+ 2] [+ K + 1])."""
     z_rho = mlp(net["ray_encoder"], _flat_history(obs.rays))
     z_i = mlp(net["proprio_encoder"], _flat_history(obs.proprio))
     parts = [z_rho, z_i, obs.rays[..., -1, :], obs.proprio[..., -1, :], goal_features(obs.goal)]
     if obs.memory is not None:
         parts.append(memory_features(obs.memory))
+    if obs.visits is not None:
+        parts.append(visit_features(obs.visits))
     return jnp.concatenate(parts, axis=-1)
 
 
@@ -108,7 +117,8 @@ def _net_sizes(obs_example: Observation, net_cfg: NetworkConfig, n_out: int) -> 
     h_i, p = obs_example.proprio.shape[-2:]
     g = obs_example.goal.shape[-1]
     enc = tuple(net_cfg.encoder_hidden)
-    n_feat = 2 * net_cfg.latent + r + p + (g + 1) + (0 if obs_example.memory is None else obs_example.memory.shape[-1])
+    n_feat = 2 * net_cfg.latent + r + p + (g + 1) + sum(
+        x.shape[-1] for x in (obs_example.memory, obs_example.visits) if x is not None)
     return {
         "ray_encoder": (h_rho * r, *enc, net_cfg.latent),
         "proprio_encoder": (h_i * p, *enc, net_cfg.latent),
