@@ -89,8 +89,11 @@ def memory_features(memory: jax.Array) -> jax.Array:
 
 
 def visit_features(visits: jax.Array) -> jax.Array:
-    """(..., K + 1) crumb counts -> (..., K + 1) log1p(counts)."""
-    return jnp.log1p(visits)
+    """(..., K + 1) crumb counts -> (..., K + 1) log1p(max(counts, 0)).
+
+    The floor matters only to Eq. 4's states s + u (s' - s), u in (-1, 1), which extrapolate
+    past s: from 0 crumbs to 3 they reach -3, and log1p(-3) is NaN."""
+    return jnp.log1p(jnp.maximum(visits, 0.0))
 
 
 def _flat_history(x: jax.Array) -> jax.Array:
