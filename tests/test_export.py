@@ -17,6 +17,7 @@ from seanav_jax.envs.progress_memory import SINCE_CAP
 from seanav_jax.envs.scene_file import load_scene
 from seanav_jax.envs.sensors import world_to_body
 from seanav_jax.envs.types import Observation, Trial
+from seanav_jax.envs.visit_memory import FAR
 from seanav_jax.experiments import export
 from seanav_jax.io.policy import FAN_POLICY, SHIPPED_POLICY, example_observation, load_policy, save_policy
 from seanav_jax.ppo.networks import init_policy, policy_mean
@@ -91,9 +92,11 @@ def test_exported_module_imports_only_numpy(shipped):
 
 
 MEMORY_CFG = replace(CFG, **{"env.sensor.progress_memory": True})
+VISITS_CFG = replace(CFG, **{"env.sensor.visit_memory": True, "env.sensor.visit_radius": 1.0,
+                             "env.sensor.visit_here": 0.05, "env.sensor.visit_period": 10})
 
 
-@pytest.mark.parametrize("cfg", [CFG, MEMORY_CFG], ids=["plain", "progress_memory"])
+@pytest.mark.parametrize("cfg", [CFG, MEMORY_CFG, VISITS_CFG], ids=["plain", "progress_memory", "visit_memory"])
 def test_controller_keeps_the_envs_histories(tmp_path, cfg):
     p = init_policy(jax.random.PRNGKey(1), example_observation(cfg), cfg.ppo.network)
     p["actor"]["mlp"][-1]["w"] = p["actor"]["mlp"][-1]["w"] * 150.0  # O(1) commands, some saturated
@@ -120,10 +123,12 @@ def test_controller_keeps_the_envs_histories(tmp_path, cfg):
         frame = obs.proprio[t, -1]
         built = ctrl.proprio_frame(frame[:3], frame[6:9], frame[9:12])  # previous command from the controller
         np.testing.assert_allclose(built, frame, atol=TOL)
-        command = ctrl.act(raw[t], built, goal_body[t])
+        command = ctrl.act(raw[t], built, goal_body[t], pose=qpos[t] if s.visit_memory else None)
         rays, proprio, g, *memory = ctrl.observation()
-        if cfg.env.sensor.progress_memory:
+        if s.progress_memory:
             np.testing.assert_allclose(memory[0], obs.memory[t], atol=TOL, err_msg=f"memory, step {t}")
+        if s.visit_memory:
+            np.testing.assert_array_equal(memory[-1], obs.visits[t], err_msg=f"visits, step {t}")
         np.testing.assert_allclose(rays, obs.rays[t], atol=TOL, err_msg=f"rays, step {t}")
         np.testing.assert_allclose(proprio, obs.proprio[t], atol=TOL, err_msg=f"proprio, step {t}")
         np.testing.assert_allclose(g, obs.goal[t], atol=TOL, err_msg=f"goal, step {t}")
@@ -134,6 +139,10 @@ def test_controller_keeps_the_envs_histories(tmp_path, cfg):
     assert np.array_equal(obs.rays[6], obs.rays[9]) and not np.array_equal(obs.rays[9], obs.rays[10])
     if cfg.env.sensor.progress_memory:  # the robot fell behind its best and the clock ran on
         assert obs.memory[:, 0].max() > 0.1 and obs.memory[-1, 1] > 1.0
+    if s.visit_memory:  # crumbs were dropped and counted in more than one place
+        assert obs.visits[-1, :-1].sum() >= 2 and len({tuple(v) for v in obs.visits}) >= 3
+        with pytest.raises(ValueError, match="pose"):
+            ctrl.act(raw[0], built, goal_body[0])
     ctrl.reset()
     assert ctrl.calls == 0 and not ctrl.last_command.any()
 
@@ -175,6 +184,34 @@ def test_progress_memory_policy_exports(tmp_path):
     ort = pytest.importorskip("onnxruntime")
     session = ort.InferenceSession(str(tmp_path / "policy.onnx"), providers=["CPUExecutionProvider"])
     mean, = session.run(["mean"], {"rays": obs.rays, "proprio": obs.proprio, "goal": obs.goal, "memory": obs.memory})
+    np.testing.assert_allclose(mean, want, atol=TOL)
+
+
+def test_visit_memory_policy_exports(tmp_path):
+    """A visit-memory policy: the NumPy module and ONNX take the crumb counts as the JAX policy does."""
+    p = init_policy(jax.random.PRNGKey(4), example_observation(VISITS_CFG), VISITS_CFG.ppo.network)
+    p["actor"]["mlp"][-1]["w"] = p["actor"]["mlp"][-1]["w"] * 150.0
+    params = jax.tree.map(lambda x: x[None], p)
+    export.export_policy(params, VISITS_CFG, tmp_path, with_onnx=export.onnx_available())
+    mod = import_module(tmp_path / "seanav_policy.py")
+    policy = mod.Policy.load(tmp_path / "policy_weights.npz")
+    s = VISITS_CFG.env.sensor
+    assert policy.visit_memory and (policy.visit_sectors, policy.visit_period, policy.visit_slots) == (
+        s.visit_sectors, s.visit_period, s.visit_slots)
+    assert (policy.visit_radius, policy.visit_here) == pytest.approx((s.visit_radius, s.visit_here))
+    assert mod.FAR == FAR  # the NumPy-only module keeps its own copy of the env's empty slot
+    rng = np.random.default_rng(7)
+    obs = random_observations(VISITS_CFG, 32)._replace(
+        visits=rng.integers(0, 12, (32, s.visit_sectors + 1)).astype(np.float32))
+    want = np.asarray(policy_mean(p, jax.tree.map(jnp.asarray, obs)))
+    np.testing.assert_allclose(policy.mean(obs.rays, obs.proprio, obs.goal, visits=obs.visits), want, atol=TOL)
+    other = policy.mean(obs.rays, obs.proprio, obs.goal, visits=obs.visits + 4.0)
+    assert np.abs(other - want).max() > 1e-3
+    with pytest.raises(ValueError, match="visit memory"):
+        policy.mean(obs.rays, obs.proprio, obs.goal)
+    ort = pytest.importorskip("onnxruntime")
+    session = ort.InferenceSession(str(tmp_path / "policy.onnx"), providers=["CPUExecutionProvider"])
+    mean, = session.run(["mean"], {"rays": obs.rays, "proprio": obs.proprio, "goal": obs.goal, "visits": obs.visits})
     np.testing.assert_allclose(mean, want, atol=TOL)
 
 

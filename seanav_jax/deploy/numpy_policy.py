@@ -18,6 +18,10 @@ Inputs of ``act`` (robot frame: x forward, y left, z up):
 A policy trained with the progress memory (``policy.progress_memory``) also reads how far the
 robot is behind its least goal distance of the episode and the time since that distance last
 fell by more than ``policy.progress_eps`` m; the controller keeps both from the goal inputs.
+A policy trained with the visit memory (``policy.visit_memory``) also reads how many of the
+episode's breadcrumbs lie around the robot by sector; pass ``act(..., pose=(x, y, yaw))``,
+the odometry pose (m, rad) in any frame fixed for the episode, and the controller drops the
+crumbs (every ``visit_period`` calls) and counts them.
 It returns the command (cx m/s, cy m/s, cyaw rad/s), saturated to the robot's range.
 
 Timing as in training: proprio frames enter a history every call (50 Hz); ray frames and
@@ -30,6 +34,7 @@ import numpy as np
 FORMAT = "seanav-numpy-policy/1"
 GOAL_EPS = 1e-6  # m, floor of |goal| in the direction features
 SINCE_CAP = 30.0  # s, the progress memory's clock stops here
+FAR = 1.0e4  # m, an empty breadcrumb slot
 PARTS = ("ray_encoder", "proprio_encoder", "mlp")
 
 
@@ -57,6 +62,24 @@ def memory_features(memory):
     return np.concatenate([np.log1p(memory[..., :1]), memory[..., 1:] / 10.0], axis=-1)
 
 
+def visit_features(visits):
+    """(..., K + 1) crumb counts -> (..., K + 1) log1p(max(counts, 0))."""
+    return np.log1p(np.maximum(visits, 0.0))
+
+
+def visit_counts(crumbs, pose, sectors, radius, here):
+    """(K + 1,) crumbs (M, 2) m within ``radius`` of pose (x, y, yaw) per sector around the
+    heading (sector k centred on the bearing -pi + 2 pi k / K), and those within ``here``, last."""
+    rel = np.asarray(crumbs, np.float32) - np.asarray(pose[:2], np.float32)
+    dist = np.linalg.norm(rel, axis=-1)
+    bearing = np.arctan2(rel[:, 1], rel[:, 0]) - np.float32(pose[2])
+    width = 2.0 * np.pi / sectors
+    sector = np.mod(np.floor((bearing + np.pi + 0.5 * width) / width), sectors).astype(int)
+    ring = (dist < radius) & (dist >= here)
+    counts = np.bincount(sector[ring], minlength=sectors).astype(np.float32)
+    return np.concatenate([counts, [np.float32(np.sum(dist < here))]]).astype(np.float32)
+
+
 class Policy:
     """The actor's weights and the sensor settings it was trained with."""
 
@@ -82,6 +105,11 @@ class Policy:
         # files exported before the progress memory existed have no such key
         self.progress_memory = "sensor/progress_memory" in arrays and scalar("sensor/progress_memory", bool)
         self.progress_eps = scalar("sensor/progress_eps") if self.progress_memory else 0.0
+        self.visit_memory = "sensor/visit_memory" in arrays and scalar("sensor/visit_memory", bool)
+        if self.visit_memory:
+            self.visit_sectors = scalar("sensor/visit_sectors", int)
+            self.visit_radius, self.visit_here = scalar("sensor/visit_radius"), scalar("sensor/visit_here")
+            self.visit_period, self.visit_slots = scalar("sensor/visit_period", int), scalar("sensor/visit_slots", int)
         self.dt = scalar("control/dt")
         self.command_low = np.asarray(arrays["command/low"], np.float32)
         self.command_high = np.asarray(arrays["command/high"], np.float32)
@@ -95,12 +123,15 @@ class Policy:
         """log(clip(d, ray_min, ray_max)) for raw distances (..., R) in metres."""
         return np.log(np.clip(np.asarray(distances, np.float32), self.ray_min, self.ray_max))
 
-    def mean(self, rays, proprio, goal, memory=None):
+    def mean(self, rays, proprio, goal, memory=None, visits=None):
         """The policy's mean command (..., 3) from stacked observations, newest frame last:
-        rays (..., H_rho, R) log-scaled, proprio (..., H_i, 12), goal (..., 2) m, and with
-        the progress memory memory (..., 2) = (m behind the best goal distance, s since)."""
+        rays (..., H_rho, R) log-scaled, proprio (..., H_i, 12), goal (..., 2) m, with the
+        progress memory memory (..., 2) = (m behind the best goal distance, s since), and
+        with the visit memory visits (..., K + 1) crumb counts."""
         if self.progress_memory and memory is None:
             raise ValueError("this policy reads the progress memory: pass memory (..., 2) = (m behind the best, s since)")
+        if self.visit_memory and visits is None:
+            raise ValueError(f"this policy reads the visit memory: pass visits (..., {self.visit_sectors + 1}) crumb counts")
         rays, proprio, goal = (np.asarray(a, np.float32) for a in (rays, proprio, goal))
         flat = lambda x: x.reshape(x.shape[:-2] + (x.shape[-2] * x.shape[-1],))
         z_rho = mlp(self.layers["ray_encoder"], flat(rays))
@@ -108,6 +139,8 @@ class Policy:
         parts = [z_rho, z_i, rays[..., -1, :], proprio[..., -1, :], goal_features(goal)]
         if self.progress_memory:
             parts.append(memory_features(np.asarray(memory, np.float32)))
+        if self.visit_memory:
+            parts.append(visit_features(np.asarray(visits, np.float32)))
         return mlp(self.layers["mlp"], np.concatenate(parts, axis=-1))
 
     def saturate(self, command):
@@ -155,6 +188,9 @@ class Controller:
         self.best = np.float32(0.0)  # m, the least goal distance (progress memory)
         self.since = np.float32(0.0)  # s since it last fell by more than progress_eps
         self.memory = np.zeros(2, np.float32)
+        if self.policy.visit_memory:
+            self.crumbs = np.full((self.policy.visit_slots, 2), FAR, np.float32)
+            self.visits = np.zeros(self.policy.visit_sectors + 1, np.float32)
 
     def proprio_frame(self, gravity, lin_vel, ang_vel):
         """The 12-d frame from gravity (3), linear (3, m/s) and angular velocity (3, rad/s),
@@ -164,9 +200,13 @@ class Controller:
 
     def observation(self):
         """The stacked observation the policy sees now: rays (H_rho, R), proprio (H_i, 12), goal (2,),
-        and with the progress memory memory (2,)."""
+        with the progress memory memory (2,), and with the visit memory visits (K + 1,)."""
         obs = (self.rays.ordered(), self.proprio.ordered(), self.goal.copy())
-        return obs + (self.memory.copy(),) if self.policy.progress_memory else obs
+        if self.policy.progress_memory:
+            obs += (self.memory.copy(),)
+        if self.policy.visit_memory:
+            obs += (self.visits.copy(),)
+        return obs
 
     def _update_progress(self, goal_dist):
         """The best goal distance and the clock after this call's goal_dist (m)."""
@@ -175,9 +215,20 @@ class Controller:
         else:
             self.since = np.minimum(self.since + np.float32(self.policy.dt), np.float32(SINCE_CAP))
 
-    def act(self, ray_distances, proprio, goal):
-        """Update the histories with this step's inputs; return the command (3,)."""
+    def _update_visits(self, pose):
+        """Drop a crumb at pose (x, y, yaw) every visit_period calls; count them at the 10 Hz refresh."""
         p = self.policy
+        if self.calls % p.visit_period == 0:
+            self.crumbs = np.concatenate([self.crumbs[1:], np.asarray(pose[:2], np.float32)[None]])
+        if self.calls % p.ray_period == 0:
+            self.visits = visit_counts(self.crumbs, pose, p.visit_sectors, p.visit_radius, p.visit_here)
+
+    def act(self, ray_distances, proprio, goal, pose=None):
+        """Update the histories with this step's inputs (and with the visit memory the odometry
+        pose (3,) = (x m, y m, yaw rad)); return the command (3,)."""
+        p = self.policy
+        if p.visit_memory and pose is None:
+            raise ValueError("this policy reads the visit memory: pass pose=(x, y, yaw), the odometry pose (m, rad)")
         frame = np.asarray(proprio, np.float32) if p.use_proprio else np.zeros(12, np.float32)
         goal = np.asarray(goal, np.float32)
         goal_dist = np.sqrt(np.sum(goal * goal, dtype=np.float32))
@@ -194,6 +245,11 @@ class Controller:
                 self.rays.push(p.log_rays(ray_distances))
                 self.goal = goal.copy()
                 self.memory = np.array([max(goal_dist - self.best, 0.0), self.since], np.float32)
+            if p.visit_memory:
+                self._update_visits(np.asarray(pose, np.float32))
         self.calls += 1
-        self.last_command = p.saturate(p.mean(*self.observation())).astype(np.float32)
+        mean = p.mean(self.rays.ordered(), self.proprio.ordered(), self.goal,
+                      memory=self.memory if p.progress_memory else None,
+                      visits=self.visits if p.visit_memory else None)
+        self.last_command = p.saturate(mean).astype(np.float32)
         return self.last_command.copy()

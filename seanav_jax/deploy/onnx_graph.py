@@ -2,8 +2,8 @@
 
 Inputs (float32, batch N free): ``rays`` (N, H_rho, R) log-scaled ray history, ``proprio``
 (N, H_i, 12), ``goal`` (N, 2) m, and for a policy trained with the progress memory ``memory``
-(N, 2) = (m behind the best goal distance, s since); newest frames last, exactly the env's
-Observation.
+(N, 2) = (m behind the best goal distance, s since), and for one trained with the visit memory
+``visits`` (N, K + 1) crumb counts; newest frames last, exactly the env's Observation.
 Outputs: ``mean`` (N, 3), the policy's mean command, and ``command`` (N, 3), the same
 clipped to the robot's command range. The histories are the caller's job here (the NumPy
 module's Controller keeps them).
@@ -62,6 +62,10 @@ def actor_model(arrays: dict):
         since = node("Gather", ["memory", const("memory_since_index", [1], np.int64)], "memory_since", axis=1)
         parts += [node("Log", [node("Add", [behind, const("one_m", 1.0)], "memory_behind_p1")], "memory_log1p"),
                   node("Mul", [since, const("tenth", 0.1)], "memory_since_scaled")]
+    visits = "sensor/visit_memory" in arrays and bool(np.asarray(arrays["sensor/visit_memory"]))
+    if visits:  # log1p(max(counts, 0))
+        floor = node("Max", ["visits", const("zero_crumbs", 0.0)], "visits_floor")
+        parts.append(node("Log", [node("Add", [floor, const("one_crumb", 1.0)], "visits_p1")], "visits_log1p"))
     feats = node("Concat", parts, "features", axis=-1)
     mean = node("Identity", [mlp("mlp", feats)], "mean")
     low = const("command_low", arrays["command/low"])
@@ -74,7 +78,9 @@ def actor_model(arrays: dict):
         inputs=[helper.make_tensor_value_info("rays", f32, ["N", h_rho, n_rays]),
                 helper.make_tensor_value_info("proprio", f32, ["N", h_i, 12]),
                 helper.make_tensor_value_info("goal", f32, ["N", 2])]
-        + ([helper.make_tensor_value_info("memory", f32, ["N", 2])] if memory else []),
+        + ([helper.make_tensor_value_info("memory", f32, ["N", 2])] if memory else [])
+        + ([helper.make_tensor_value_info("visits", f32, ["N", int(np.asarray(arrays["sensor/visit_sectors"])) + 1])]
+           if visits else []),
         outputs=[helper.make_tensor_value_info("mean", f32, ["N", 3]),
                  helper.make_tensor_value_info("command", f32, ["N", 3])],
         initializer=inits)

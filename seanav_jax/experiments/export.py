@@ -8,10 +8,11 @@ DIR receives
   seanav_policy.py    imports only numpy: ``Controller.load(DIR / "policy_weights.npz")``
                       keeps the ray (10 Hz) and proprio (50 Hz) histories and maps raw ray
                       distances (m), proprio and goal to the command (cx, cy, cyaw), keeping
-                      the progress memory too for a policy trained with it;
-  policy.onnx         the actor on already-stacked, log-scaled observations (and the memory, an
-                      input "memory" (N, 2), for such a policy; outputs the mean and the
-                      saturated command);
+                      the progress memory and the visit memory's breadcrumbs too for a
+                      policy trained with them (the latter from an odometry pose);
+  policy.onnx         the actor on already-stacked, log-scaled observations (and the memories,
+                      inputs "memory" (N, 2) and "visits" (N, K + 1), for such a policy);
+                      outputs the mean and the saturated command;
   export.json         what was exported, from which policy file, and the provenance.
 """
 from __future__ import annotations
@@ -62,6 +63,9 @@ def deployment_arrays(params, cfg: TrainConfig, seed: int = 0) -> dict[str, np.n
         "sensor/ray_period": np.array(s.ray_period), "sensor/ray_history": np.array(s.ray_history),
         "sensor/proprio_history": np.array(s.proprio_history), "sensor/use_proprio": np.array(s.use_proprio),
         "sensor/progress_memory": np.array(s.progress_memory), "sensor/progress_eps": np.array(s.progress_eps),
+        "sensor/visit_memory": np.array(s.visit_memory), "sensor/visit_sectors": np.array(s.visit_sectors),
+        "sensor/visit_radius": np.array(s.visit_radius), "sensor/visit_here": np.array(s.visit_here),
+        "sensor/visit_period": np.array(s.visit_period), "sensor/visit_slots": np.array(s.visit_slots),
         "control/dt": np.array(cfg.env.dt), "command/low": low, "command/high": high,
     })
     return out
