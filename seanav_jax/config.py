@@ -171,8 +171,18 @@ class RewardConfig:
     abs_window: float = 2.0  # s, the soft term's window; the tight term uses half of it
     # OPEN: ABS divides by 4.5 m/s, its Go1's top speed; ours saturates at cx = 2 m/s.
     abs_v_max: float = 2.0
+    # Beyond the paper, off by default (rewards/terms.py revisit_penalty): -1 per second spent
+    # within revisit_radius of a breadcrumb older than revisit_age (envs/visit_memory.py), away
+    # from the goal: an episodic count penalty against driving the same loop again. Needs
+    # sensor.visit_memory=true (the crumbs); base tier.
+    revisit: float = 0.0
+    revisit_radius: float = 0.5  # m, the crumb spacing at 1 m/s
+    revisit_age: float = 3.0  # s: younger crumbs are the trail just driven, not a return
 
     def __post_init__(self):
+        if self.revisit < 0.0 or self.revisit_radius <= 0.0 or self.revisit_age < 0.0:
+            raise ValueError(f"revisit={self.revisit!r}, revisit_radius={self.revisit_radius!r} m, "
+                             f"revisit_age={self.revisit_age!r} s; valid: revisit >= 0 (0: off), radius > 0, age >= 0")
         if self.clear_tie not in CLEAR_TIES:
             raise ValueError(f"clear_tie={self.clear_tie!r}; valid: {', '.join(CLEAR_TIES)}")
         if self.guide_clearance < 0.0:

@@ -249,3 +249,57 @@ def test_legged_tier_refuses_the_visits():
 
     with pytest.raises(ValueError, match="visit_memory"):
         LeggedNavEnv(replace(EnvConfig(), **{"sensor.visit_memory": True}), loco_params={})
+
+
+# ----------------------------------------------------------------------------- r_revisit
+
+
+def test_old_crumbs_near_by_hand():
+    from seanav_jax.envs.visit_memory import old_crumbs_near
+
+    crumbs = jnp.array([[0.1, 0.0], [3.0, 0.0], [0.0, 0.3], [0.2, 0.2], [0.0, 0.0]])  # newest last
+    pos = jnp.zeros(2)
+    assert float(old_crumbs_near(crumbs, pos, 0.5, 0)) == 4.0
+    assert float(old_crumbs_near(crumbs, pos, 0.5, 2)) == 2.0  # the two newest left out
+    assert float(old_crumbs_near(crumbs, pos, 0.15, 0)) == 2.0
+    assert float(old_crumbs_near(crumbs, pos, 0.5, 5)) == 0.0
+
+
+def test_revisit_penalty_by_hand():
+    from seanav_jax.rewards.terms import revisit_penalty
+
+    got = revisit_penalty(jnp.array([0.0, 1.0, 3.0, 2.0]), jnp.array([2.0, 2.0, 0.6, 0.3]), d_sigma=0.5)
+    np.testing.assert_array_equal(np.asarray(got), [0.0, -1.0, -1.0, 0.0])  # none at the goal
+
+
+@pytest.mark.parametrize("change", [{"reward.revisit": -1.0}, {"reward.revisit_radius": 0.0},
+                                    {"reward.revisit_age": -0.5}])
+def test_bad_revisit_settings_are_refused(change):
+    with pytest.raises(ValueError, match="revisit"):
+        replace(EnvConfig(), **change)
+
+
+def test_revisit_needs_the_crumbs():
+    with pytest.raises(ValueError, match="visit_memory"):
+        BaseNavEnv(replace(EnvConfig(), **{"reward.revisit": 1.0}))
+
+
+def test_driving_a_circle_is_penalised_once_round():
+    env = BaseNavEnv(replace(EnvConfig(randomization=QUIET), **{"sensor.visit_memory": True, "reward.revisit": 2.0}))
+    plain = _env(True)
+
+    def roll(e):
+        state = e.reset_to(jax.random.PRNGKey(0), _open_room(), Trial(jnp.array([-2.0, 0.0, 0.0]), jnp.array([3.0, 3.0])))
+
+        def body(s, _):
+            s, tr = e.physics_step(s, jnp.array([1.0, 0.0, 1.0]))  # a circle of about 1 m, 6.3 s round
+            return s, tr.terms["r_revisit"]
+
+        return jax.lax.scan(body, state, None, length=450)[1]
+
+    r = np.asarray(jax.jit(lambda: roll(env))())
+    t = np.arange(1, 451) * env.cfg.dt
+    assert not r[t < 4.0].any()  # the trail just driven does not count
+    assert (r[t > 6.5] < 0).mean() > 0.8  # once round, the robot is on its old trail
+    np.testing.assert_allclose(r[r < 0], -2.0 * env.cfg.dt, rtol=1e-6)  # weight x dt per step
+    assert not np.asarray(jax.jit(lambda: roll(plain))()).any()  # off by default

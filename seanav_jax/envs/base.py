@@ -168,6 +168,10 @@ class BaseNavEnv:
         self._phys_circles = (jnp.asarray(phys_c), jnp.asarray(phys_r))
         self._exp_circles = (jnp.asarray(exp_c), jnp.asarray(exp_r))
         self._same_centres = bool(np.array_equal(phys_c, exp_c))  # then one SDF serves both shapes
+        if cfg.reward.revisit > 0.0 and not cfg.sensor.visit_memory:
+            raise ValueError(f"reward.revisit={cfg.reward.revisit} needs sensor.visit_memory=true (its breadcrumbs)")
+        # crumbs younger than revisit_age s are left out of r_revisit's count
+        self._revisit_skip = math.ceil(cfg.reward.revisit_age / (cfg.sensor.visit_period * cfg.dt) - 1e-9)
         safe = ActionLossConfig()
         self._safe_low, self._safe_high = jnp.asarray(safe.a_min), jnp.asarray(safe.a_max)
 
@@ -460,6 +464,8 @@ class BaseNavEnv:
             command=command, velocity=jnp.concatenate([v_body, yaw_rate[None]]),
             time_left=(self.episode_steps - pr.step).astype(jnp.float32) * cfg.dt,
             guide_dir_xy=guide_dir,
+            revisits=(visit_memory.old_crumbs_near(state.crumbs, pos, cfg.reward.revisit_radius, self._revisit_skip)
+                      if cfg.reward.revisit > 0.0 else 0.0),
         )
         terms = weighted_terms(inputs, cfg.reward, cfg.d_sigma, cfg.dt)
         reward = sum(terms.values())

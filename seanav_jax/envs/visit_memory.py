@@ -36,6 +36,15 @@ def drop_crumb(crumbs: jax.Array, pos: jax.Array) -> jax.Array:
     return jnp.concatenate([crumbs[1:], jnp.asarray(pos, jnp.float32)[None]], axis=0)
 
 
+def old_crumbs_near(crumbs: jax.Array, pos: jax.Array, radius: float, skip_newest: int) -> jax.Array:
+    """float32 count of crumbs (M, 2) m within ``radius`` m of ``pos`` (2,), leaving out the
+    ``skip_newest`` newest (the trail just driven)."""
+    keep = crumbs.shape[0] - skip_newest
+    if keep <= 0:
+        return jnp.float32(0.0)
+    return jnp.sum(jnp.linalg.norm(crumbs[:keep] - pos, axis=-1) < radius).astype(jnp.float32)
+
+
 def sector_of(bearing: jax.Array, sectors: int) -> jax.Array:
     """Sector index (int32, 0..K-1) of a bearing in rad from the heading, counter-clockwise;
     sector k spans [-pi + (k - 1/2) 2 pi / K, -pi + (k + 1/2) 2 pi / K)."""

@@ -25,6 +25,8 @@ class RewardInputs(NamedTuple):
     command, velocity: (..., 3) commanded and achieved (vx, vy, yaw rate).
     time_left: s until the episode's time limit (read only by the ABS-style terms; inf by default).
     guide_dir_xy: (..., 2) world direction r_guide rewards (``reward.guide_path``); None: goal_dir_xy.
+    revisits: count of breadcrumbs older than ``reward.revisit_age`` within ``revisit_radius``
+    (read only by r_revisit; 0 where the env keeps no crumbs).
     """
 
     vx: jax.Array
@@ -44,6 +46,7 @@ class RewardInputs(NamedTuple):
     velocity: jax.Array
     time_left: jax.Array | float = float("inf")
     guide_dir_xy: jax.Array | None = None
+    revisits: jax.Array | float = 0.0
 
 
 def _clear(x: RewardInputs, c: RewardConfig, d_sigma: float):
@@ -62,6 +65,7 @@ REWARD_TABLE: dict[str, tuple[Callable, str]] = {
     "r_collision": (lambda x, c, ds: terms.collision_penalty(x.collision, x.vx), "collision"),
     "r_guide": (_guide, "guide"),
     "r_stuck": (lambda x, c, ds: terms.stuck_penalty(x.stuck, x.mean_yaw_rate, x.speed, x.goal_dist, d_sigma=ds), "stuck"),
+    "r_revisit": (lambda x, c, ds: terms.revisit_penalty(x.revisits, x.goal_dist, d_sigma=ds), "revisit"),
     "r_reach": (lambda x, c, ds: terms.reach_reward(x.goal_dist, d_sigma=ds), "reach"),
     "r_lin_vel_z": (lambda x, c, ds: terms.lin_vel_z_penalty(x.vz), "lin_vel_z"),
     "r_ang_vel_xy": (lambda x, c, ds: terms.ang_vel_xy_penalty(x.ang_vel_xy), "ang_vel_xy"),

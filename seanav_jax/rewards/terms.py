@@ -34,6 +34,13 @@ def stuck_penalty(stuck, mean_yaw_rate, speed, goal_dist, *, d_sigma=0.5):
     return jnp.where(far, escape, -jnp.asarray(speed, jnp.float32))
 
 
+def revisit_penalty(revisits, goal_dist, *, d_sigma=0.5):
+    """Beyond the paper: -1(revisits > 0) 1(d >= d_sigma). revisits: (...) count of old
+    breadcrumbs near the robot (``visit_memory.old_crumbs_near``); goal_dist: (...) m."""
+    back = jnp.asarray(revisits) > 0
+    return -(back & (jnp.asarray(goal_dist) >= d_sigma)).astype(jnp.float32)
+
+
 def collision_penalty(collision, vx):
     """Table 4: -1(collision) (1 + vx). collision: (...) bool; vx: (...) m/s."""
     return -jnp.asarray(collision, jnp.float32) * (1.0 + vx)
