@@ -1,12 +1,25 @@
 """A plain env rollout under a policy's mean, shared by tests that compare against the env
-(test_record, test_export); cached so that one pytest process compiles it once."""
+(test_record, test_export), cached so that one pytest process compiles it once; and an open
+room (test_progress_memory, test_visit_memory)."""
 import functools
 
 import jax
 import jax.numpy as jnp
 
 from seanav_jax.envs.base import BaseNavEnv
+from seanav_jax.envs.types import Scene, empty_obstacles
 from seanav_jax.ppo.networks import policy_mean
+
+
+def open_room():
+    """A 10 x 10 m room with only its four walls."""
+    ob = empty_obstacles(8)
+    for i, (cx, cy, hx, hy) in enumerate([(0.0, 5.05, 5.1, 0.05), (0.0, -5.05, 5.1, 0.05),
+                                         (5.05, 0.0, 0.05, 5.1), (-5.05, 0.0, 0.05, 5.1)]):
+        ob = ob._replace(center=ob.center.at[i].set([cx, cy]), half=ob.half.at[i].set([hx, hy]),
+                         active=ob.active.at[i].set(True))
+    return Scene(ob, jnp.array([5.0, 5.0]), jnp.zeros(2))
+
 
 STEPS = 75  # control steps of every rollout (1.5 s at 50 Hz)
 

@@ -14,9 +14,11 @@ from seanav_jax.config import PRESETS, EnvConfig, NetworkConfig, RandomizationCo
 from seanav_jax.envs.base import BaseNavEnv
 from seanav_jax.envs.progress_memory import (MEMORY_SIZE, SINCE_CAP, initial_progress, memory_observation,
                                              update_progress)
-from seanav_jax.envs.types import Observation, Scene, Trial, empty_obstacles
+from seanav_jax.envs.types import Observation, Trial
 from seanav_jax.ppo import networks
 from seanav_jax.ppo.memory_inputs import add_memory_inputs
+
+from env_rollout import open_room
 
 QUIET = RandomizationConfig(obs_noise=False, cmd_noise=False, dynamics=False)
 SMALL = NetworkConfig(hidden=(16, 8), encoder_hidden=(8,), latent=4, init_log_std=-0.5)
@@ -73,16 +75,6 @@ def test_progress_eps_must_be_positive():
         replace(EnvConfig(), **{"sensor.progress_eps": 0.0})
 
 
-def _open_room():
-    """A 10 x 10 m room with only its four walls."""
-    ob = empty_obstacles(8)
-    for i, (cx, cy, hx, hy) in enumerate([(0.0, 5.05, 5.1, 0.05), (0.0, -5.05, 5.1, 0.05),
-                                         (5.05, 0.0, 0.05, 5.1), (-5.05, 0.0, 0.05, 5.1)]):
-        ob = ob._replace(center=ob.center.at[i].set([cx, cy]), half=ob.half.at[i].set([hx, hy]),
-                         active=ob.active.at[i].set(True))
-    return Scene(ob, jnp.array([5.0, 5.0]), jnp.zeros(2))
-
-
 @functools.lru_cache(maxsize=None)
 def _env(memory: bool):
     return BaseNavEnv(replace(EnvConfig(randomization=QUIET), **{"sensor.progress_memory": memory}))
@@ -95,7 +87,7 @@ def _rollout(memory: bool):
 
     @chex.assert_max_traces(n=1)
     def run(key, trial, action):
-        state = env.reset_to(key, _open_room(), trial)
+        state = env.reset_to(key, open_room(), trial)
 
         def body(s, _):
             s, tr = env.physics_step(s, action)
@@ -146,7 +138,7 @@ def test_standing_still_runs_the_clock_and_backing_off_shows_the_excess():
 
 def test_auto_reset_restarts_the_memory():
     env = _env(True)
-    state = env.reset_to(jax.random.PRNGKey(0), _open_room(), Trial(jnp.array([-2.0, 0.0, 0.0]), jnp.array([2.0, 0.0])))
+    state = env.reset_to(jax.random.PRNGKey(0), open_room(), Trial(jnp.array([-2.0, 0.0, 0.0]), jnp.array([2.0, 0.0])))
     # an episode at its last step, with a stale memory
     state = state._replace(step=jnp.int32(env.episode_steps - 1), progress=jnp.array([1.0, 12.0]),
                            obs=state.obs._replace(memory=jnp.array([3.0, 12.0])))

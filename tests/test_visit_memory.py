@@ -12,10 +12,12 @@ import pytest
 
 from seanav_jax.config import PRESETS, EnvConfig, NetworkConfig, RandomizationConfig, replace
 from seanav_jax.envs.base import BaseNavEnv
-from seanav_jax.envs.types import Observation, Scene, Trial, empty_obstacles
+from seanav_jax.envs.types import Observation, Trial
 from seanav_jax.envs.visit_memory import FAR, drop_crumb, initial_crumbs, sector_of, visit_counts
 from seanav_jax.ppo import networks
 from seanav_jax.ppo.memory_inputs import add_memory_inputs
+
+from env_rollout import open_room
 
 QUIET = RandomizationConfig(obs_noise=False, cmd_noise=False, dynamics=False)
 SMALL = NetworkConfig(hidden=(16, 8), encoder_hidden=(8,), latent=4, init_log_std=-0.5)
@@ -85,16 +87,6 @@ def test_bad_settings_are_refused(change):
         replace(EnvConfig(), **change)
 
 
-def _open_room():
-    """A 10 x 10 m room with only its four walls."""
-    ob = empty_obstacles(8)
-    for i, (cx, cy, hx, hy) in enumerate([(0.0, 5.05, 5.1, 0.05), (0.0, -5.05, 5.1, 0.05),
-                                         (5.05, 0.0, 0.05, 5.1), (-5.05, 0.0, 0.05, 5.1)]):
-        ob = ob._replace(center=ob.center.at[i].set([cx, cy]), half=ob.half.at[i].set([hx, hy]),
-                         active=ob.active.at[i].set(True))
-    return Scene(ob, jnp.array([5.0, 5.0]), jnp.zeros(2))
-
-
 @functools.lru_cache(maxsize=None)
 def _env(visits: bool):
     return BaseNavEnv(replace(EnvConfig(randomization=QUIET), **{"sensor.visit_memory": visits}))
@@ -108,7 +100,7 @@ def _rollout(visits: bool):
 
     @chex.assert_max_traces(n=1)
     def run(key, trial, action):
-        state = env.reset_to(key, _open_room(), trial)
+        state = env.reset_to(key, open_room(), trial)
 
         def body(s, _):
             s, _ = env.physics_step(s, action)
@@ -151,7 +143,7 @@ def test_step_drops_crumbs_and_observes_their_counts():
 
 def test_auto_reset_empties_the_crumbs():
     env = _env(True)
-    state = env.reset_to(jax.random.PRNGKey(0), _open_room(), Trial(jnp.array([-2.0, 0.0, 0.0]), jnp.array([2.0, 0.0])))
+    state = env.reset_to(jax.random.PRNGKey(0), open_room(), Trial(jnp.array([-2.0, 0.0, 0.0]), jnp.array([2.0, 0.0])))
     state = state._replace(step=jnp.int32(env.episode_steps - 1), crumbs=jnp.zeros_like(state.crumbs),
                            obs=state.obs._replace(visits=jnp.full_like(state.obs.visits, 7.0)))
     new, tr = jax.jit(env.step)(state, jnp.zeros(3))
@@ -289,7 +281,7 @@ def test_driving_a_circle_is_penalised_once_round():
     plain = _env(True)
 
     def roll(e):
-        state = e.reset_to(jax.random.PRNGKey(0), _open_room(), Trial(jnp.array([-2.0, 0.0, 0.0]), jnp.array([3.0, 3.0])))
+        state = e.reset_to(jax.random.PRNGKey(0), open_room(), Trial(jnp.array([-2.0, 0.0, 0.0]), jnp.array([3.0, 3.0])))
 
         def body(s, _):
             s, tr = e.physics_step(s, jnp.array([1.0, 0.0, 1.0]))  # a circle of about 1 m, 6.3 s round
