@@ -35,11 +35,12 @@ def test_counts_by_hand():
                         [FAR, FAR]])   # an empty slot
     got = np.asarray(visit_counts(crumbs, jnp.array([0.0, 0.0, 0.0]), K, RADIUS, HERE))
     np.testing.assert_array_equal(got, [1, 0, 1, 0, 2, 0, 1, 0, 1])
-    # the robot turned to face +y and moved to (0, -1): the crumb at (0, 1) is 2 m straight ahead,
-    # the one at (0, -2) 1 m straight back, those at (1, 0) and (1.5, 0.1) ahead-right (sector 3),
+    # the robot turned to face +y and moved to (0, -1): the crumb at (0, 1) is 2 m straight ahead
+    # and (0.2, 0.1) 10 deg right of ahead (sector 4), the one at (0, -2) 1 m straight back,
+    # those at (1, 0) and (1.5, 0.1) ahead-right (sector 3), the one at (-1, 0) ahead-left
+    # (45 deg: sector 5), and none within 0.5 m
     got = np.asarray(visit_counts(crumbs, jnp.array([0.0, -1.0, math.pi / 2]), K, RADIUS, HERE))
-    # the one at (-1, 0) ahead-left (45 deg: sector 5), and (0.2, 0.1) 10 deg right of ahead
-    np.testing.assert_array_equal(np.asarray(got), [1, 0, 0, 2, 2, 1, 0, 0, 0])
+    np.testing.assert_array_equal(got, [1, 0, 0, 2, 2, 1, 0, 0, 0])
 
 
 def test_sectors_are_centred_and_wrap():
