@@ -104,6 +104,13 @@ class SensorConfig:
     visit_here: float = 0.5  # m: the crumb spacing at 1 m/s; closer crumbs have no useful bearing
     visit_period: int = 25  # control steps between crumbs (0.5 s at 50 Hz)
     visit_slots: int = 64  # crumbs kept: 32 s, longer than an evaluation trial (20 s)
+    # Beyond the paper: the critic alone (an asymmetric actor-critic) also observes the
+    # shortest-path distance to the goal round the training room's obstacles, from the same
+    # distance field as reward.guide_path (Observation.critic; networks.critic_features), so
+    # that its values know a detour the rays cannot show. The actor, and so every exported
+    # policy, is unchanged. Rooms without a field (evaluation arenas) give the straight line.
+    # Base tier only.
+    critic_path: bool = False
 
     def __post_init__(self):
         if self.progress_eps <= 0.0:

@@ -52,7 +52,8 @@ class EnvState(NamedTuple):
     the current episode as the spare). level: int32, the density row the env's next rooms
     come from (``envs/curriculum.py``; 0 and unused without ``scene.curriculum``).
     key: PRNG key. path: (n, n) float16 m, this episode's distance-to-goal field (``Trial.path``)
-    with ``reward.guide_path``, all inf in a room drawn without one; None without it.
+    with ``reward.guide_path`` or ``sensor.critic_path``, all inf in a room drawn without one;
+    None without them.
     progress: (2,) = (best goal distance m, s since it fell) with ``sensor.progress_memory``
     (``envs/progress_memory.py``); None without it.
     crumbs: (M, 2) m, the episode's last breadcrumbs (``envs/visit_memory.py``) with
@@ -168,6 +169,8 @@ class BaseNavEnv:
         self._phys_circles = (jnp.asarray(phys_c), jnp.asarray(phys_r))
         self._exp_circles = (jnp.asarray(exp_c), jnp.asarray(exp_r))
         self._same_centres = bool(np.array_equal(phys_c, exp_c))  # then one SDF serves both shapes
+        # the rooms' distance-to-goal field: r_guide's path and the critic's path distance
+        self._path_field = cfg.reward.guide_path or cfg.sensor.critic_path
         if cfg.reward.revisit > 0.0 and not cfg.sensor.visit_memory:
             raise ValueError(f"reward.revisit={cfg.reward.revisit} needs sensor.visit_memory=true (its breadcrumbs)")
         # crumbs younger than revisit_age s are left out of r_revisit's count
@@ -183,7 +186,7 @@ class BaseNavEnv:
 
         sc = self.cfg.scene
         k_room, k_rest, k_level = jax.random.split(key, 3)
-        field = dict(path_field=self.cfg.reward.guide_path, path_clearance=self.cfg.reward.guide_clearance)
+        field = dict(path_field=self._path_field, path_clearance=self.cfg.reward.guide_clearance)
         if not sc.curriculum:
             return self.reset_to(k_rest, *training_room(k_room, sc, **field))
         level = curriculum.initial_level(k_level, sc.curriculum_start_rows, sc.grid[0])
@@ -198,12 +201,13 @@ class BaseNavEnv:
         dynamics = randomization.sample_dynamics(k_dyn, cfg.randomization, cfg.servo, cfg.body)
         prev_action = jnp.zeros(3)
         goal = jnp.asarray(trial.goal, jnp.float32)
-        obs = self._first_obs(k_ray, scene, start, goal, self._proprio(k_prop, prev_action, jnp.zeros(2), jnp.float32(0.0)))
         s = cfg.reward.stuck_samples
         path = None
-        if cfg.reward.guide_path:
+        if self._path_field:
             n = cfg.scene.reach_cells
             path = jnp.full((n, n), jnp.inf, jnp.float16) if trial.path is None else jnp.asarray(trial.path, jnp.float16)
+        obs = self._first_obs(k_ray, scene, start, goal, self._proprio(k_prop, prev_action, jnp.zeros(2), jnp.float32(0.0)),
+                              path)
         progress = None
         if cfg.sensor.progress_memory:
             progress = progress_memory.initial_progress(jnp.linalg.norm(goal - start[:2]))
@@ -234,7 +238,7 @@ class BaseNavEnv:
         priority = (~states.spare_fresh).astype(jnp.float32) + 0.5 * jax.random.uniform(k_pick, (n,))
         _, idx = lax.top_k(priority, m)
         sc = self.cfg.scene
-        field = dict(path_field=self.cfg.reward.guide_path, path_clearance=self.cfg.reward.guide_clearance)
+        field = dict(path_field=self._path_field, path_clearance=self.cfg.reward.guide_clearance)
         if sc.curriculum:
             scenes, trials = jax.vmap(lambda k, r: training_room(k, sc, row=r, **field))(
                 jax.random.split(k_rooms, m), states.level[idx])
@@ -355,10 +359,20 @@ class BaseNavEnv:
         noisy = randomization.drop_rays(jax.random.fold_in(key, 1), noisy, cfg.sensor.ray_max, cfg.randomization)
         return sensors.log_rays(noisy, cfg.sensor)
 
+    def _critic_obs(self, path: jax.Array, scene: Scene, pos: jax.Array, to_goal: jax.Array) -> jax.Array:
+        """Observation.critic (3,) at ``pos`` (2,) m with ``to_goal`` = goal - pos (2,) m, from the
+        episode's distance field ``path`` (n, n) m (all inf: the straight line, known 0). The
+        path is at least the straight line: the window's nearest cell can sit past ``pos``."""
+        straight = jnp.linalg.norm(to_goal)
+        d = path_guide.path_distance(path, scene.half_size[0], pos - scene.origin)
+        known = jnp.isfinite(d)
+        return jnp.stack([jnp.where(known, jnp.maximum(d, straight), straight), straight, known.astype(jnp.float32)])
+
     def _first_obs(self, key: jax.Array, scene: Scene, start: jax.Array, goal: jax.Array,
-                   proprio_frame: jax.Array) -> Observation:
+                   proprio_frame: jax.Array, path: jax.Array | None = None) -> Observation:
         """The observation at reset from pose ``start`` (x, y, yaw): one noisy ray frame and
-        ``proprio_frame`` repeated over their histories, and the body-frame goal."""
+        ``proprio_frame`` repeated over their histories, and the body-frame goal (and with
+        ``sensor.critic_path`` the critic's path distance over the field ``path``)."""
         cfg = self.cfg
         dist, _ = self._rays(start, scene.obstacles)
         ray_frame = self._ray_frame(key, dist)
@@ -368,6 +382,7 @@ class BaseNavEnv:
             goal=sensors.world_to_body(goal - start[:2], start[2]),
             memory=jnp.zeros(progress_memory.MEMORY_SIZE) if cfg.sensor.progress_memory else None,
             visits=jnp.zeros(cfg.sensor.visit_sectors + 1) if cfg.sensor.visit_memory else None,
+            critic=self._critic_obs(path, scene, start[:2], goal - start[:2]) if cfg.sensor.critic_path else None,
         )
 
     def _progress(self, state, pos: jax.Array, yaw_rate: jax.Array) -> "Progress":
@@ -400,11 +415,12 @@ class BaseNavEnv:
 
     def _next_obs(self, state, pr: "Progress", key: jax.Array, dist: jax.Array, proprio_frame: jax.Array,
                   yaw: jax.Array, progress: jax.Array | None = None, crumbs: jax.Array | None = None,
-                  pos: jax.Array | None = None) -> Observation:
+                  pos: jax.Array | None = None, critic: jax.Array | None = None) -> Observation:
         """The next observation: rays (noisy, log-scaled), the body-frame goal and (with
         ``progress``, the state's after this step) the progress memory and (with ``crumbs``,
         the state's after this step, and the position ``pos`` (2,) m) the visit counts
-        refreshed every ``sensor.ray_period`` steps, ``proprio_frame`` pushed every step."""
+        refreshed every ``sensor.ray_period`` steps, ``proprio_frame`` pushed every step;
+        ``critic`` (Observation.critic, or None) as given, every step."""
         cfg = self.cfg
         refresh = pr.step % cfg.sensor.ray_period == 0
         ray_frame = self._ray_frame(key, dist)
@@ -423,6 +439,7 @@ class BaseNavEnv:
             goal=jnp.where(refresh, sensors.world_to_body(pr.to_goal, yaw), state.obs.goal),
             memory=memory,
             visits=visits,
+            critic=critic,
         )
 
     # ------------------------------------------------------------------ step
@@ -479,8 +496,9 @@ class BaseNavEnv:
         if cfg.sensor.visit_memory:
             crumbs = jnp.where(pr.step % cfg.sensor.visit_period == 0, visit_memory.drop_crumb(state.crumbs, pos),
                                state.crumbs)
+        critic = (self._critic_obs(state.path, state.scene, pos, pr.to_goal) if cfg.sensor.critic_path else None)
         obs = self._next_obs(state, pr, k_ray, dist, self._proprio(k_prop, command, v_body, yaw_rate), yaw, progress,
-                             crumbs, pos)
+                             crumbs, pos, critic)
         collided = state.collided | collision_expanded
         reached = state.reached | pr.inside
         new_state = EnvState(

@@ -166,6 +166,8 @@ class LeggedNavEnv(BaseNavEnv):
             raise ValueError("sensor.progress_memory=true is a base-tier option; the legged tier observes no progress memory")
         if cfg.sensor.visit_memory:
             raise ValueError("sensor.visit_memory=true is a base-tier option; the legged tier observes no visit memory")
+        if cfg.sensor.critic_path:
+            raise ValueError("sensor.critic_path=true is a base-tier option; the legged tier's rooms carry no distance field")
         if loco_params is None:
             raise ValueError("LeggedNavEnv needs the walker's params (load_walker, or random_walker in tests)")
         if abs(loco_cfg.env.dt - cfg.dt) > 1e-9:

@@ -126,3 +126,22 @@ def path_direction(dist: jax.Array, half_extent, pos: jax.Array, to_goal: jax.Ar
     straight = d_best + step <= straight_ratio * jnp.linalg.norm(to_goal) + cell
     use_goal = ~jnp.isfinite(d_best) | straight | (step < 1e-6)
     return jnp.where(use_goal, to_goal, direction)
+
+
+def path_distance(dist: jax.Array, half_extent, pos: jax.Array, reach: int = 2) -> jax.Array:
+    """Shortest-path distance () m from ``pos`` (2,) m to the goal over ``dist`` (n, n) m from
+    ``distance_to_goal``: the least dist[cell] + |centre - pos| over the (2 reach + 1)^2 cells
+    around pos's cell, so that a position whose own cell is occupied (the robot beside an
+    obstacle) still reads the path of the free cells next to it. inf when none is finite."""
+    n = dist.shape[0]
+    cell = _cell_size(n, half_extent)
+    pos = jnp.asarray(pos, jnp.float32)
+    rc = cell_index(pos, half_extent, n)
+    span = np.arange(-reach, reach + 1)
+    offsets = jnp.asarray(np.stack(np.meshgrid(span, span, indexing="ij"), -1).reshape(-1, 2), jnp.int32)
+    idx = rc[None, :] + offsets  # (K, 2) row, col
+    inside = jnp.all((idx >= 0) & (idx < n), axis=-1)
+    safe = jnp.clip(idx, 0, n - 1)
+    centre = (idx[:, ::-1].astype(jnp.float32) - (n - 1) / 2.0) * cell  # (K, 2) x, y
+    via = dist[safe[:, 0], safe[:, 1]].astype(jnp.float32) + jnp.linalg.norm(centre - pos, axis=-1)
+    return jnp.min(jnp.where(inside, via, jnp.inf))

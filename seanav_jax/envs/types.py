@@ -87,6 +87,9 @@ class Observation(NamedTuple):
     visits: (..., K + 1) counts of the episode's breadcrumbs per sector around the heading and
     within ``visit_here`` m, refreshed with the goal, with ``sensor.visit_memory``
     (``envs/visit_memory.py``); None without it.
+    critic: (..., 3) = (shortest-path distance to the goal m, straight-line distance m, 1 where
+    the path is known else 0, when the first is the straight line), every step, with
+    ``sensor.critic_path``; only the critic reads it (``networks.encode``); None without it.
     """
 
     rays: jax.Array
@@ -94,6 +97,7 @@ class Observation(NamedTuple):
     goal: jax.Array
     memory: jax.Array | None = None
     visits: jax.Array | None = None
+    critic: jax.Array | None = None
 
 
 class Transition(NamedTuple):

@@ -244,7 +244,8 @@ def resumed_config(run_dir: Path) -> TrainConfig:
 def initial_params(path: str, trainer, seeds: int, cfg: TrainConfig) -> tuple[dict, dict]:
     """--init-policy: (the file's params for ``seeds`` seeds, leaves (seeds, ...), {"path", "sha256"}
     plus "widened_rays" when the file's ray fan was widened to the run's and "added_memory_inputs"
-    when the run adds the progress or visit memory to a file without it); one-line error
+    when the run adds the progress or visit memory to a file without it, "added_critic_inputs"
+    when it adds the critic's path distance); one-line error
     (exit 2) for a bad file or one whose network is not the run's."""
     from seanav_jax.envs.progress_memory import MEMORY_SIZE
     from seanav_jax.io.policy import params_mismatch
@@ -274,12 +275,20 @@ def initial_params(path: str, trainer, seeds: int, cfg: TrainConfig) -> tuple[di
         added["progress memory"] = MEMORY_SIZE
     if new.visit_memory and not old.visit_memory:
         added["visit memory"] = new.visit_sectors + 1
+    if problem and added and old.critic_path:
+        fail(f"--init-policy {path}: the file's critic reads the path distance last (sensor.critic_path), so the"
+             f" {' and the '.join(added)} cannot be appended after it; start from a file without sensor.critic_path")
     if problem and added:
         n_new = sum(added.values())
         params = add_memory_inputs(params, n_new)
         problem = params_mismatch(params, like)
         record["added_memory_inputs"] = n_new
         print(f"adding the {' and the '.join(added)}'s {n_new} inputs to the file's network (they start with zero weight)")
+    if problem and new.critic_path and not old.critic_path:
+        params = add_memory_inputs(params, 3, nets=("critic",))
+        problem = params_mismatch(params, like)
+        record["added_critic_inputs"] = 3
+        print("adding the path distance's 3 inputs to the file's critic (they start with zero weight)")
     if problem:
         fail(f"--init-policy {path}: {problem}; the file's network (ppo.network, observation sizes) must be the run's"
              " (or its ray fan a subset of the run's, at the same history)")

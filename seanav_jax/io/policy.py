@@ -65,7 +65,8 @@ def example_observation(cfg: TrainConfig) -> Observation:
     s = cfg.env.sensor
     return Observation(rays=jnp.zeros((s.ray_history, s.n_rays)), proprio=jnp.zeros((s.proprio_history, 12)),
                        goal=jnp.zeros(2), memory=jnp.zeros(MEMORY_SIZE) if s.progress_memory else None,
-                       visits=jnp.zeros(s.visit_sectors + 1) if s.visit_memory else None)
+                       visits=jnp.zeros(s.visit_sectors + 1) if s.visit_memory else None,
+                       critic=jnp.zeros(3) if s.critic_path else None)
 
 
 def save_policy(path, params, cfg: TrainConfig, provenance: dict) -> Path:

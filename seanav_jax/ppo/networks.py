@@ -6,7 +6,8 @@ Each network has its own two history encoders:
 and an MLP (``hidden`` = [512, 256, 128], ELU) on
   concat(z_rho, z_i, newest ray frame (R), newest proprio frame (12), goal features (3)),
   plus the progress memory's features (2) where the observation has one (``obs.memory``),
-  then the visit memory's (K + 1) where it has one (``obs.visits``).
+  then the visit memory's (K + 1) where it has one (``obs.visits``),
+  and in the critic alone the path distance's (3) where it has one (``obs.critic``).
 The actor MLP outputs the mean of the 3 velocity commands (cx m/s, cy m/s, cyaw rad/s);
 its log-std is a state-independent vector. The critic MLP outputs a scalar value.
 
@@ -96,14 +97,23 @@ def visit_features(visits: jax.Array) -> jax.Array:
     return jnp.log1p(jnp.maximum(visits, 0.0))
 
 
+def critic_features(critic: jax.Array) -> jax.Array:
+    """(..., 3) = (path m, straight m, known) -> (..., 3) = (log1p(path), log(path / max(straight,
+    0.1)) in [0, 3], known). Floors at 0 for Eq. 4's extrapolated states, as in visit_features."""
+    path = jnp.maximum(critic[..., :1], 0.0)
+    straight = jnp.maximum(critic[..., 1:2], 0.1)
+    detour = jnp.clip(jnp.log(jnp.maximum(path, straight) / straight), 0.0, 3.0)
+    return jnp.concatenate([jnp.log1p(path), detour, critic[..., 2:3]], axis=-1)
+
+
 def _flat_history(x: jax.Array) -> jax.Array:
     """(..., H, D) -> (..., H * D), newest frame last."""
     return x.reshape(x.shape[:-2] + (x.shape[-2] * x.shape[-1],))
 
 
-def encode(net: dict, obs: Observation) -> jax.Array:
-    """Encoders + newest frames + goal features (+ memory features) (+ visit features):
-    (..., 2 * latent + R + 12 + 3 [+ 2] [+ K + 1])."""
+def encode(net: dict, obs: Observation, critic: bool = False) -> jax.Array:
+    """Encoders + newest frames + goal features (+ memory features) (+ visit features)
+    (+ with ``critic`` the path features): (..., 2 * latent + R + 12 + 3 [+ 2] [+ K + 1] [+ 3])."""
     z_rho = mlp(net["ray_encoder"], _flat_history(obs.rays))
     z_i = mlp(net["proprio_encoder"], _flat_history(obs.proprio))
     parts = [z_rho, z_i, obs.rays[..., -1, :], obs.proprio[..., -1, :], goal_features(obs.goal)]
@@ -111,17 +121,21 @@ def encode(net: dict, obs: Observation) -> jax.Array:
         parts.append(memory_features(obs.memory))
     if obs.visits is not None:
         parts.append(visit_features(obs.visits))
+    if critic and obs.critic is not None:
+        parts.append(critic_features(obs.critic))
     return jnp.concatenate(parts, axis=-1)
 
 
-def _net_sizes(obs_example: Observation, net_cfg: NetworkConfig, n_out: int) -> dict:
-    """Layer widths of one network's three MLPs for a single, unbatched observation example."""
+def _net_sizes(obs_example: Observation, net_cfg: NetworkConfig, n_out: int, critic: bool = False) -> dict:
+    """Layer widths of one network's three MLPs for a single, unbatched observation example
+    (``critic``: the critic's, which also reads ``obs.critic``)."""
     h_rho, r = obs_example.rays.shape[-2:]
     h_i, p = obs_example.proprio.shape[-2:]
     g = obs_example.goal.shape[-1]
     enc = tuple(net_cfg.encoder_hidden)
     n_feat = 2 * net_cfg.latent + r + p + (g + 1) + sum(
-        x.shape[-1] for x in (obs_example.memory, obs_example.visits) if x is not None)
+        x.shape[-1] for x in (obs_example.memory, obs_example.visits, obs_example.critic if critic else None)
+        if x is not None)
     return {
         "ray_encoder": (h_rho * r, *enc, net_cfg.latent),
         "proprio_encoder": (h_i * p, *enc, net_cfg.latent),
@@ -139,7 +153,7 @@ def init_policy(
     # One normal draw for every weight (one random kernel in the compiled program), then slices.
     plan = []
     for net, n_out, out_gain in (("actor", action_size, MEAN_GAIN), ("critic", 1, VALUE_GAIN)):
-        for part, sizes in _net_sizes(obs_example, net_cfg, n_out).items():
+        for part, sizes in _net_sizes(obs_example, net_cfg, n_out, critic=net == "critic").items():
             plan.append((net, part, sizes, out_gain if part == "mlp" else LATENT_GAIN))
     flat = jax.random.normal(key, (sum(_n_weights(sizes) for *_, sizes, _ in plan),))
     nets: dict = {"actor": {}, "critic": {}}
@@ -167,7 +181,7 @@ def policy_log_std(params: dict) -> jax.Array:
 def value(params: dict, obs: Observation) -> jax.Array:
     """Critic value (...,) in (scaled) reward units."""
     critic = params["critic"]
-    return mlp(critic["mlp"], encode(critic, obs))[..., 0]
+    return mlp(critic["mlp"], encode(critic, obs, critic=True))[..., 0]
 
 
 def log_prob(mean: jax.Array, log_std: jax.Array, action: jax.Array) -> jax.Array:
