@@ -222,6 +222,9 @@ class RandomizationConfig:
             raise ValueError(f"ray_dropout={self.ray_dropout!r}; valid: [0, 1)")
 
 
+ARENA_DIFFICULTIES = ("easy", "medium", "hard")  # scenes.DIFFICULTIES' names, for scene.arena_bank_mix
+
+
 @dataclass(frozen=True)
 class SceneConfig:
     """Obstacle slots and the training layout (§3.5, 'Efficient Environment Design')."""
@@ -279,8 +282,30 @@ class SceneConfig:
     # uniform in the curriculum_start_rows sparsest rows. False: rows drawn uniformly.
     curriculum: bool = False
     curriculum_start_rows: int = 3
+    # Beyond the paper (envs/arena_bank.py): with arena_bank = B > 0 every training episode
+    # takes one of arena_bank_trials trials in one of B arenas that the evaluation's own
+    # generator (scenes.eval_arena) drew once, on the host, at the difficulties of
+    # arena_bank_mix in turn, from seeds apart from the evaluation's (trial_seed(arena_bank_seed,
+    # i) against trial_seed(1000 + s, i)). The rooms above are then unused. Off (0): the paper
+    # trains in its own rooms; the bank tests whether the gap to the evaluation is the rooms'.
+    arena_bank: int = 0
+    arena_bank_mix: str = "medium,hard"  # comma-separated difficulties
+    arena_bank_trials: int = 8
+    arena_bank_seed: int = 7_000_000
 
     def __post_init__(self):
+        for name in ("arena_bank", "arena_bank_trials"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, int) or value < (0 if name == "arena_bank" else 1):
+                raise ValueError(f"{name}={value!r}; valid: a whole number >= {0 if name == 'arena_bank' else 1}")
+        mix = self.arena_bank_mix.split(",")
+        if not all(d in ARENA_DIFFICULTIES for d in mix):
+            raise ValueError(f"arena_bank_mix={self.arena_bank_mix!r}; valid: comma-separated "
+                             f"{', '.join(ARENA_DIFFICULTIES)}, e.g. 'medium,hard'")
+        if isinstance(self.arena_bank_seed, bool) or not isinstance(self.arena_bank_seed, int) \
+                or self.arena_bank_seed < 10_000:
+            raise ValueError(f"arena_bank_seed={self.arena_bank_seed!r}; valid: a whole number >= 10000 "
+                             "(the evaluation draws from 1000 + s)")
         for name in ("box_side", "pillar_radius"):
             lo, hi = getattr(self, name)
             if not 0.0 < lo <= hi:

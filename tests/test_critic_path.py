@@ -227,17 +227,27 @@ def test_init_policy_refuses_a_memory_after_the_files_critic_inputs(tmp_path, ca
     assert e.value.code == 2 and "critic_path" in err and err.count("\n") == 1
 
 
-# ----------------------------------------------------------------------------- training
+# ----------------------------------------------------------------------------- the loss
 
 
-def test_a_short_training_run_is_finite_and_fits_the_critic(tmp_path):
-    from seanav_jax.ppo.train import make_train
+def test_the_ppo_loss_trains_the_critics_rows_and_not_through_the_actor():
+    from seanav_jax.ppo.losses import PPOBatch, ppo_loss
 
-    cfg = replace(PRESETS["tiny"], **{"env.sensor.critic_path": True, "env.randomization": QUIET})
-    env = BaseNavEnv(cfg.env)
-    trainer = make_train(cfg, env, max_traces=1)
-    states = trainer.init_seeds(jax.random.split(jax.random.PRNGKey(0), 1))
-    w = states.params["critic"]["mlp"][0]["w"]
-    states, metrics = trainer.train_chunk(states, 2)
-    assert all(np.all(np.isfinite(np.asarray(v))) for v in jax.tree.leaves(metrics))
-    assert float(jnp.max(jnp.abs(states.params["critic"]["mlp"][0]["w"][:, -3:] - w[:, -3:]))) > 0.0
+    rng = np.random.default_rng(2)
+    obs, next_obs = _obs(rng, (32,), True), _obs(rng, (32,), True)
+    ppo = PRESETS["paper"].ppo
+    params = networks.init_policy(jax.random.PRNGKey(0), jax.tree.map(lambda x: x[0], obs), ppo.network)
+    action = jnp.asarray(rng.normal(size=(32, 3)), jnp.float32)
+    batch = PPOBatch(obs=obs, next_obs=next_obs, action=action,
+                     log_prob=networks.log_prob(networks.policy_mean(params, obs), networks.policy_log_std(params), action),
+                     value=jnp.zeros(32), advantage=jnp.asarray(rng.normal(size=32), jnp.float32),
+                     ret=jnp.asarray(rng.normal(size=32), jnp.float32))
+    grads = jax.grad(lambda p: ppo_loss(p, batch, jax.random.PRNGKey(1), ppo)[0])(params)
+    g_rows = np.asarray(grads["critic"]["mlp"][0]["w"][-3:])
+    assert np.all(np.isfinite(g_rows)) and np.abs(g_rows).max() > 0.0  # value loss and Eq. 4's lambda_V reach them
+    # the actor's loss terms do not see the critic's inputs: the same gradient with other ones
+    scaled = batch._replace(obs=obs._replace(critic=obs.critic * 0.5), next_obs=next_obs._replace(critic=next_obs.critic * 2))
+    actor_grad = lambda b: jax.grad(  # noqa: E731
+        lambda a: ppo_loss({**params, "actor": a}, b, jax.random.PRNGKey(1), ppo)[0])(params["actor"])
+    for a, b in zip(jax.tree.leaves(actor_grad(scaled)), jax.tree.leaves(actor_grad(batch))):
+        np.testing.assert_allclose(np.asarray(a), np.asarray(b), rtol=1e-5, atol=1e-7)

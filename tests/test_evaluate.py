@@ -227,3 +227,40 @@ def test_the_diagnostics_take_evaluates_randomization(tool, report, mode, tmp_pa
     assert (r.obs_noise, r.cmd_noise, r.dynamics) == ((True,) * 3 if mode == "on" else (False,) * 3)
     assert r.ray_dropout == trained.env.randomization.ray_dropout
     assert json.loads(out.read_text())["provenance"]["randomization"] == mode
+
+
+def test_training_rows_are_the_training_draws_of_those_rows(tmp_path, capsys):
+    from seanav_jax.experiments.evaluate import TRAINING_ROOM_SEED, _training_room_draw, training_row_suites
+
+    sc = PRESETS["tiny"].env.scene
+    suites = training_row_suites([0, 9], 3, 2, sc)
+    assert set(suites) == {"train_row_0", "train_row_9"}
+    scenes, trials, stats = suites["train_row_9"]
+    assert trials.goal.shape == (2, 3, 2) and stats["row"] == 9
+    # seed 1's trial 2 is training_room's draw from that seed's key, at that row
+    key = jax.random.split(jax.random.PRNGKey(TRAINING_ROOM_SEED + 1), 3)[2]
+    want_scene, want_trial = _training_room_draw(sc)(key[None], jnp.int32(9))  # training_room, jitted
+    np.testing.assert_allclose(np.asarray(trials.goal[1, 2]), np.asarray(want_trial.goal[0]), atol=1e-6)
+    np.testing.assert_allclose(np.asarray(scenes.obstacles.center[1, 2]), np.asarray(want_scene.obstacles.center[0]),
+                               atol=1e-6)
+    assert stats["coverage"] > suites["train_row_0"][2]["coverage"]
+
+    from seanav_jax.experiments import evaluate
+
+    policy = save_constant_policies(tmp_path / "p.npz", PRESETS["tiny"], [0.5, 0.0, 0.0])
+    out = tmp_path / "r.json"
+    # in this process, so that the rooms' draw compiled above serves the command too
+    assert evaluate.main(["--training-rows", "9,0", "--trials", "3", "--seeds", "2", "--horizon", "1",
+                          "--policy", str(policy), "--json", str(out)]) == 0
+    res = json.loads(out.read_text())
+    assert set(res) == {"train_row_0", "train_row_9", "provenance"}  # rows alone: no difficulties
+    assert res["train_row_9"]["trials"] == 3 and res["provenance"]["training_room_seed"] == TRAINING_ROOM_SEED
+    out.unlink()
+
+    for bad in ("10", "x", "-1", ","):
+        with pytest.raises(SystemExit) as e:
+            evaluate.main(["--training-rows", bad, "--trials", "2", "--seeds", "1", "--policy", str(policy),
+                           "--json", str(out)])
+        err = capsys.readouterr().err.strip()
+        assert e.value.code == 2 and not out.exists()
+        assert len(err.splitlines()) == 1 and "--training-rows" in err and "0-9" in err, err

@@ -19,6 +19,7 @@ robot frame (x forward, y left).
 """
 from __future__ import annotations
 
+import functools
 import math
 from typing import NamedTuple
 
@@ -30,7 +31,7 @@ import numpy as np
 from mujoco import mjx
 
 from seanav_jax.config import ActionLossConfig, EnvConfig
-from seanav_jax.envs import (curriculum, geometry, path_guide, progress_memory, randomization, sensors, termination,
+from seanav_jax.envs import (arena_bank, curriculum, geometry, path_guide, progress_memory, randomization, sensors, termination,
                              visit_memory)
 from seanav_jax.envs.assets import base_trunk_mjcf
 from seanav_jax.envs.types import Observation, Obstacles, Scene, Transition, Trial
@@ -171,6 +172,13 @@ class BaseNavEnv:
         self._same_centres = bool(np.array_equal(phys_c, exp_c))  # then one SDF serves both shapes
         # the rooms' distance-to-goal field: r_guide's path and the critic's path distance
         self._path_field = cfg.reward.guide_path or cfg.sensor.critic_path
+        if cfg.scene.arena_bank:
+            clash = [name for name, on in (("scene.curriculum", cfg.scene.curriculum),
+                                           ("reward.guide_path", cfg.reward.guide_path),
+                                           ("sensor.critic_path", cfg.sensor.critic_path)) if on]
+            if clash:
+                raise ValueError(f"scene.arena_bank={cfg.scene.arena_bank} draws no training rooms, so it cannot take "
+                                 f"{', '.join(clash)} (density rows, distance fields); switch {'them' if len(clash) > 1 else 'it'} off")
         if cfg.reward.revisit > 0.0 and not cfg.sensor.visit_memory:
             raise ValueError(f"reward.revisit={cfg.reward.revisit} needs sensor.visit_memory=true (its breadcrumbs)")
         # crumbs younger than revisit_age s are left out of r_revisit's count
@@ -186,6 +194,8 @@ class BaseNavEnv:
 
         sc = self.cfg.scene
         k_room, k_rest, k_level = jax.random.split(key, 3)
+        if sc.arena_bank:
+            return self.reset_to(k_rest, *arena_bank.draw_from_bank(self._bank, k_room))
         field = dict(path_field=self._path_field, path_clearance=self.cfg.reward.guide_clearance)
         if not sc.curriculum:
             return self.reset_to(k_rest, *training_room(k_room, sc, **field))
@@ -239,7 +249,9 @@ class BaseNavEnv:
         _, idx = lax.top_k(priority, m)
         sc = self.cfg.scene
         field = dict(path_field=self._path_field, path_clearance=self.cfg.reward.guide_clearance)
-        if sc.curriculum:
+        if sc.arena_bank:
+            scenes, trials = jax.vmap(lambda k: arena_bank.draw_from_bank(self._bank, k))(jax.random.split(k_rooms, m))
+        elif sc.curriculum:
             scenes, trials = jax.vmap(lambda k, r: training_room(k, sc, row=r, **field))(
                 jax.random.split(k_rooms, m), states.level[idx])
         else:
@@ -248,6 +260,13 @@ class BaseNavEnv:
         return states._replace(spare_scene=jax.tree.map(put, states.spare_scene, scenes),
                                spare_trial=jax.tree.map(put, states.spare_trial, trials),
                                spare_fresh=states.spare_fresh.at[idx].set(True))
+
+    @functools.cached_property
+    def _bank(self):
+        """``arena_bank.arena_bank`` of the scene config, drawn on first use (a reset or refresh
+        that is traced), so that evaluating such a policy, which only calls ``reset_to``, never draws it."""
+        with jax.ensure_compile_time_eval():  # the generator's jnp calls run now, not into the trace
+            return arena_bank.arena_bank(self.cfg.scene)
 
     # ------------------------------------------------------------------ pieces
     def _rays(self, pose: jax.Array, obstacles: Obstacles) -> tuple[jax.Array, jax.Array]:

@@ -166,6 +166,8 @@ class LeggedNavEnv(BaseNavEnv):
             raise ValueError("sensor.progress_memory=true is a base-tier option; the legged tier observes no progress memory")
         if cfg.sensor.visit_memory:
             raise ValueError("sensor.visit_memory=true is a base-tier option; the legged tier observes no visit memory")
+        if cfg.scene.arena_bank:
+            raise ValueError("scene.arena_bank > 0 is a base-tier option; the legged tier trains in its rooms")
         if cfg.sensor.critic_path:
             raise ValueError("sensor.critic_path=true is a base-tier option; the legged tier's rooms carry no distance field")
         if loco_params is None:

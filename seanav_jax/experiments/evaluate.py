@@ -245,6 +245,46 @@ def suites_or_fail(names, trials: int, seeds: int, scene_cfg, arena_gap: float =
     return suites
 
 
+TRAINING_ROOM_SEED = 2000  # training-room suites draw seed s's rooms from PRNGKey(TRAINING_ROOM_SEED + s)
+
+
+@functools.lru_cache(maxsize=4)
+def _training_room_draw(scene_cfg):
+    """Jitted: keys (N, 2), row () int32 -> N training rooms and trials of ``scene_cfg`` at that row."""
+    from seanav_jax.envs.scenes import training_room
+
+    return jax.jit(jax.vmap(lambda k, r: training_room(k, scene_cfg, row=r), in_axes=(0, None)))
+
+
+def training_row_suites(rows, trials: int, seeds: int, scene_cfg) -> dict:
+    """``train_row_R`` -> (scenes, trials, stats) for each density row R of ``scene_cfg.grid``:
+    ``trials`` training rooms per seed drawn as training draws them at that row
+    (``scenes.training_room(..., row=R)``, with the policy's own room settings: sizes, gap,
+    detour goals, reachability), one trial each; leaves (S, N, ...)."""
+    from seanav_jax.envs.scenes import scene_stats
+
+    draw = _training_room_draw(scene_cfg)
+    suites = {}
+    for row in rows:
+        per_seed = []
+        for s in range(seeds):
+            scenes, tr = draw(jax.random.split(jax.random.PRNGKey(TRAINING_ROOM_SEED + s), trials), jnp.int32(row))
+            per_seed.append((scenes, Trial(tr.start, tr.goal)))
+        stacked = _stack_seeds(per_seed)
+        suites[f"train_row_{row}"] = (*stacked, {**scene_stats(per_seed[0][0]), "row": int(row)})
+    return suites
+
+
+def training_rows_or_fail(text: str, n_rows: int) -> list[int]:
+    """--training-rows: comma-separated whole numbers in [0, n_rows); else a one-line error (exit 2)."""
+    items = [t.strip() for t in text.split(",") if t.strip()]
+    bad = [t for t in items if not t.isdigit() or int(t) >= n_rows]
+    if bad or not items:
+        fail(f"--training-rows {bad[0] if bad else text!r} is not valid; valid: comma-separated rows 0-{n_rows - 1} "
+             "of the policy's env.scene.grid")
+    return sorted(set(int(t) for t in items))
+
+
 def file_suites(path: str, trials: int, seeds: int, scene_cfg) -> tuple[str, Scene, Trial, dict]:
     """A scene file's arena (JSON or a mesh) repeated for each trial: its own trials (cycled to
     ``trials``) or reachable pairs sampled per seed. A mesh's stats include ``mesh_fit``."""
@@ -332,6 +372,9 @@ def build_parser() -> ArgumentParser:
                    help="comma-separated: easy, medium, hard (default: all three unless --scene is given)")
     p.add_argument("--scene", action="append", default=[], metavar="FILE",
                    help="a scene file: .json or a mesh (.obj .stl .ply .glb .gltf .off); repeatable")
+    p.add_argument("--training-rows", default=None, metavar="ROWS",
+                   help="also comma-separated density rows of the policy's training grid: per row, --trials "
+                        "training rooms drawn as its training drew them (suites train_row_R)")
     p.add_argument("--trials", type=int, default=100, help="trials per seed (default 100)")
     p.add_argument("--seeds", type=int, default=3, help="evaluation seeds (default 3)")
     p.add_argument("--policy", default=str(SHIPPED_POLICY), help=POLICY_HELP)
@@ -378,7 +421,7 @@ def main(argv=None) -> int:
     if error := arena_gap_error(args.arena_gap) or traps_error(args.traps):
         fail(error)
     names = parse_list(args.difficulty, DIFFICULTY_NAMES, "--difficulty") if args.difficulty else (
-        [] if args.scene else list(DIFFICULTY_NAMES))
+        [] if args.scene or args.training_rows else list(DIFFICULTY_NAMES))
     out = Path(args.json) if args.json else None
     if out is not None and out.is_dir():
         fail(f"--json {out} is a directory; give a file path")
@@ -417,9 +460,13 @@ def main(argv=None) -> int:
         except SceneFormatError as e:
             fail(str(e))
         suites[name] = (scenes, trials, stats)
+    if args.training_rows:
+        rows = training_rows_or_fail(args.training_rows, cfg.env.scene.grid[0])
+        suites.update(training_row_suites(rows, args.trials, args.seeds, cfg.env.scene))
     results = evaluate_policy(params, cfg, suites, seed=args.seed, horizon_s=args.horizon,
                               action_noise=args.action_noise)
     results["provenance"] = provenance(time.time() - t0, policy=str(args.policy), policy_seed=args.policy_seed,
+                                       training_room_seed=TRAINING_ROOM_SEED if args.training_rows else None,
                                        seed=args.seed, tier=cfg.env.tier, trained_tier=trained_tier,
                                        ray_dropout=args.ray_dropout, action_noise=args.action_noise,
                                        arena_gap=args.arena_gap, traps=args.traps, randomization=args.randomization,
@@ -446,7 +493,9 @@ def main(argv=None) -> int:
         plots_dir.mkdir(parents=True, exist_ok=True)
         policy0 = jax.tree.map(lambda x: np.asarray(x)[0], params)
         for name, (scenes, trials, _) in suites.items():
-            if name in names:  # a difficulty: the arena of seed 0's trial 0, with PLOT_TRIALS trials in it
+            if name.startswith("train_row_"):
+                scene, tr = first(scenes), jax.tree.map(lambda x: np.asarray(x)[0][:1], trials)
+            elif name in names:  # a difficulty: the arena of seed 0's trial 0, with PLOT_TRIALS trials in it
                 scene, tr = eval_arena(trial_seed(1000, 0), name, cfg.env.scene, PLOT_TRIALS, min_gap=args.arena_gap,
                                        n_traps=args.traps)
             else:
