@@ -93,8 +93,9 @@ def refresh_check(out: Path, n_envs: int = 12, fraction: float = 0.25, draws: in
     results = {}
     for tag, on in (("", False), ("cur_", True)):
         env = types.SimpleNamespace(cfg=types.SimpleNamespace(spare_refresh_fraction=fraction,
-                                                              scene=types.SimpleNamespace(curriculum=on),
-                                                              reward=types.SimpleNamespace(guide_path=False, guide_clearance=0.0)))
+                                                              scene=types.SimpleNamespace(curriculum=on, arena_bank=0),
+                                                              reward=types.SimpleNamespace(guide_path=False, guide_clearance=0.0),
+                                                              sensor=types.SimpleNamespace(critic_path=False)))
 
         def sharded(states, key, env=env):
             return jax.shard_map(lambda s, k: sharding.refresh_spares_sharded(env, s, k, 2), mesh=mesh,

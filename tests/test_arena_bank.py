@@ -87,3 +87,11 @@ def test_legged_tier_refuses_it():
 
     with pytest.raises(ValueError, match="arena_bank"):
         LeggedNavEnv(EnvConfig(scene=BANK), loco_params={})
+
+
+def test_several_devices_are_refused_with_it():
+    from seanav_jax.ppo.sharding import devices_problem
+
+    cfg = replace(PRESETS["tiny"], devices=2, **{"env.scene": BANK})
+    assert "arena_bank" in devices_problem(cfg)
+    assert devices_problem(replace(cfg, devices=1)) is None

@@ -248,7 +248,9 @@ class BaseNavEnv:
         priority = (~states.spare_fresh).astype(jnp.float32) + 0.5 * jax.random.uniform(k_pick, (n,))
         _, idx = lax.top_k(priority, m)
         sc = self.cfg.scene
-        field = dict(path_field=self._path_field, path_clearance=self.cfg.reward.guide_clearance)
+        # from cfg, as ppo/sharding.py's mirror of this function does
+        field = dict(path_field=self.cfg.reward.guide_path or self.cfg.sensor.critic_path,
+                     path_clearance=self.cfg.reward.guide_clearance)
         if sc.arena_bank:
             scenes, trials = jax.vmap(lambda k: arena_bank.draw_from_bank(self._bank, k))(jax.random.split(k_rooms, m))
         elif sc.curriculum:

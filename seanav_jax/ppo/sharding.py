@@ -60,6 +60,9 @@ def devices_problem(cfg) -> str | None:
     if ppo.num_minibatches and batch % ppo.num_minibatches == 0 and (batch // ppo.num_minibatches) % d:
         return (f"a minibatch of {batch // ppo.num_minibatches} samples (ppo.num_envs * ppo.unroll / "
                 f"ppo.num_minibatches) is not divisible by {named}")
+    if d > 1 and cfg.env.scene.arena_bank:
+        return (f"{named} with env.scene.arena_bank = {cfg.env.scene.arena_bank}: the sharded spare refresh "
+                "draws training rooms only; train the arena bank on one device")
     if d > count:
         kind = jax.devices()[0].platform
         return f"{named} but JAX sees {count} {kind} device{'s' if count > 1 else ''}; valid: 1 to {count}, or 0 for all"
@@ -117,7 +120,8 @@ def refresh_spares_sharded(env, states, key, n_devices: int):
     padded = jnp.minimum(jnp.arange(per * n_devices), m - 1)  # padded with the last room; dropped below
     room_keys = jax.random.split(k_rooms, m)[padded]
     sc = env.cfg.scene
-    field = dict(path_field=env.cfg.reward.guide_path, path_clearance=env.cfg.reward.guide_clearance)
+    field = dict(path_field=env.cfg.reward.guide_path or env.cfg.sensor.critic_path,
+                 path_clearance=env.cfg.reward.guide_clearance)
     if sc.curriculum:  # each room from its env's level, as base.py
         levels = lax.all_gather(states.level, AXIS, tiled=True)[idx][padded]
         rooms = jax.vmap(lambda k, r: training_room(k, sc, row=r, **field))(my_block(room_keys, 0),
