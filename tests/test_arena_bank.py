@@ -95,3 +95,40 @@ def test_several_devices_are_refused_with_it():
     cfg = replace(PRESETS["tiny"], devices=2, **{"env.scene": BANK})
     assert "arena_bank" in devices_problem(cfg)
     assert devices_problem(replace(cfg, devices=1)) is None
+
+
+def test_the_bank_folder_keeps_a_drawn_bank_and_gives_it_back(tmp_path, monkeypatch):
+    from seanav_jax.envs import arena_bank as bank_module
+
+    monkeypatch.setenv(bank_module.BANK_DIR_ENV, str(tmp_path))
+    cfg = replace(BANK, arena_bank=2)
+    bank_module.bank_in.cache_clear()
+    drawn = bank_module.arena_bank(cfg)
+    path = tmp_path / bank_module.bank_file(cfg)
+    assert path.exists() and bank_module.bank_file(replace(cfg, arena_bank_seed=7_000_001)) != path.name
+    bank_module.bank_in.cache_clear()
+    monkeypatch.setattr(bank_module, "_draw", lambda _: pytest.fail("drew again instead of reading the file"))
+    loaded = bank_module.arena_bank(cfg)
+    for a, b in zip(jax.tree.leaves(drawn), jax.tree.leaves(loaded)):
+        np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
+    bank_module.bank_in.cache_clear()
+    path.write_bytes(b"not a bank")
+    with pytest.raises(ValueError, match="not an arena bank") as e:
+        bank_module.arena_bank(cfg)
+    assert "\n" not in str(e.value)
+    bank_module.bank_in.cache_clear()
+
+
+def test_draw_bank_writes_the_file_a_run_of_the_same_arguments_reads(tmp_path, capsys):
+    from seanav_jax.envs.arena_bank import bank_file
+    from seanav_jax.experiments import draw_bank
+    from seanav_jax.experiments.train import parse_overrides
+
+    sets = ["env.scene.arena_bank=2", "env.scene.arena_bank_trials=1", "env.scene.arena_bank_mix=easy"]
+    argv = ["--preset", "tiny", "--dir", str(tmp_path)] + [x for s in sets for x in ("--set", s)]
+    assert draw_bank.main(argv) == 0
+    cfg = parse_overrides(PRESETS["tiny"], sets)
+    assert (tmp_path / bank_file(cfg.env.scene)).exists() and "wrote" in capsys.readouterr().out
+    with pytest.raises(SystemExit) as e:
+        draw_bank.main(["--preset", "tiny", "--dir", str(tmp_path)])
+    assert e.value.code == 2 and "arena_bank" in capsys.readouterr().err

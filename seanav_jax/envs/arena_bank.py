@@ -8,23 +8,90 @@ in turn, each with ``scene.arena_bank_trials`` trials, from the seeds
 ``trial_seed(1000 + s, i)``, so no evaluation arena is in the bank. Every training episode then
 takes a uniform arena and one of its trials (``draw_from_bank``, jittable). The bank lives in
 the compiled program as constants (B x 64 obstacles: small).
+
+Drawing takes about 0.1 s per arena on one core. With the environment variable
+``SEANAV_ARENA_BANK_DIR`` set, ``arena_bank`` first looks there for the bank of its scene
+config (``bank_file``: a name from a hash of the whole SceneConfig), and writes a bank it drew
+there; ``python -m seanav_jax.experiments.draw_bank`` draws one ahead, so that a GPU piece
+can carry the folder instead of spending its minutes on the host.
 """
 from __future__ import annotations
 
+import dataclasses
 import functools
+import hashlib
+import io
+import json
+import os
+from pathlib import Path
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 
 from seanav_jax.config import SceneConfig
-from seanav_jax.envs.types import Scene, Trial
+from seanav_jax.envs.types import Scene, Trial, empty_obstacles
+
+
+BANK_DIR_ENV = "SEANAV_ARENA_BANK_DIR"
+_BANK_FORMAT = 1  # part of the file name's hash: a change to the generator's output bumps it
+
+
+def bank_file(scene_cfg: SceneConfig) -> str:
+    """The cache file name of ``scene_cfg``'s bank: ``arena_bank_<B>_<16 hex>.npz``, the hex a
+    sha256 of the whole config (any field may change what eval_arena draws) and the format."""
+    text = json.dumps({"format": _BANK_FORMAT, "scene": dataclasses.asdict(scene_cfg)}, sort_keys=True)
+    return f"arena_bank_{scene_cfg.arena_bank}_{hashlib.sha256(text.encode()).hexdigest()[:16]}.npz"
+
+
+def _save(path: Path, bank: tuple[Scene, Trial]) -> None:
+    leaves = jax.tree_util.tree_flatten_with_path(bank)[0]
+    arrays = {jax.tree_util.keystr(k): np.asarray(x) for k, x in leaves}
+    buf = io.BytesIO()
+    np.savez(buf, **arrays)
+    tmp = path.with_name(path.name + ".tmp")
+    tmp.write_bytes(buf.getvalue())
+    os.replace(tmp, path)
+
+
+def _load(path: Path, scene_cfg: SceneConfig) -> tuple[Scene, Trial]:
+    """The bank saved at ``path``; a one-line ValueError if it is not one of ``scene_cfg``'s shape."""
+    b, t = scene_cfg.arena_bank, scene_cfg.arena_bank_trials
+    like = (Scene(empty_obstacles(scene_cfg.max_obstacles), np.zeros(2), np.zeros(2)),
+            Trial(np.zeros((t, 3)), np.zeros((t, 2))))
+    try:
+        with np.load(path) as f:
+            arrays = dict(f)
+        leaves, treedef = jax.tree_util.tree_flatten_with_path(like)
+        values = [arrays[jax.tree_util.keystr(k)] for k, _ in leaves]
+        if any(v.shape != (b,) + np.shape(x) for v, (_, x) in zip(values, leaves)):
+            raise ValueError(f"shapes differ from {b} arenas of {t} trials")
+        return jax.tree_util.tree_unflatten(treedef, values)
+    except (OSError, ValueError, KeyError) as e:
+        raise ValueError(f"{path}: not an arena bank of this config ({type(e).__name__}: {e}); delete it to draw again") from e
+
+
+def arena_bank(scene_cfg: SceneConfig) -> tuple[Scene, Trial]:
+    """The bank of ``scene_cfg``: Scene leaves (B, ...) and Trial leaves (B, T, ...), numpy
+    float32/bool; read from and written to ``$SEANAV_ARENA_BANK_DIR`` when that is set."""
+    return bank_in(scene_cfg, os.environ.get(BANK_DIR_ENV) or None)
 
 
 @functools.lru_cache(maxsize=2)
-def arena_bank(scene_cfg: SceneConfig) -> tuple[Scene, Trial]:
-    """The bank of ``scene_cfg``: Scene leaves (B, ...) and Trial leaves (B, T, ...), numpy
-    float32/bool. Takes about 0.1 s per arena on one CPU core."""
+def bank_in(scene_cfg: SceneConfig, folder: str | None) -> tuple[Scene, Trial]:
+    """``arena_bank`` with the cache folder given (None: draw, keep nothing on disk)."""
+    path = Path(folder) / bank_file(scene_cfg) if folder else None
+    if path is not None and path.exists():
+        return _load(path, scene_cfg)
+    bank = _draw(scene_cfg)
+    if path is not None:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        _save(path, bank)
+    return bank
+
+
+def _draw(scene_cfg: SceneConfig) -> tuple[Scene, Trial]:
+    """Draws the bank (see ``arena_bank``)."""
     from seanav_jax.envs.scenes import ARENA_GAP, eval_arena, trial_seed
 
     mix = scene_cfg.arena_bank_mix.split(",")
