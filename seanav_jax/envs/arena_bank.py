@@ -68,7 +68,8 @@ def _load(path: Path, scene_cfg: SceneConfig) -> tuple[Scene, Trial]:
             raise ValueError(f"shapes differ from {b} arenas of {t} trials")
         return jax.tree_util.tree_unflatten(treedef, values)
     except (OSError, ValueError, KeyError) as e:
-        raise ValueError(f"{path}: not an arena bank of this config ({type(e).__name__}: {e}); delete it to draw again") from e
+        raise ValueError(f"{path}: not an arena bank of this config ({type(e).__name__}: {e}); "
+                         "delete it to draw again") from e
 
 
 def arena_bank(scene_cfg: SceneConfig) -> tuple[Scene, Trial]:

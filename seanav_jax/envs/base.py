@@ -31,8 +31,8 @@ import numpy as np
 from mujoco import mjx
 
 from seanav_jax.config import ActionLossConfig, EnvConfig
-from seanav_jax.envs import (arena_bank, curriculum, geometry, path_guide, progress_memory, randomization, sensors, termination,
-                             visit_memory)
+from seanav_jax.envs import (arena_bank, curriculum, geometry, path_guide, progress_memory, randomization, sensors,
+                             termination, visit_memory)
 from seanav_jax.envs.assets import base_trunk_mjcf
 from seanav_jax.envs.types import Observation, Obstacles, Scene, Transition, Trial
 from seanav_jax.rewards.table import RewardInputs, weighted_terms
@@ -177,8 +177,9 @@ class BaseNavEnv:
                                            ("reward.guide_path", cfg.reward.guide_path),
                                            ("sensor.critic_path", cfg.sensor.critic_path)) if on]
             if clash:
-                raise ValueError(f"scene.arena_bank={cfg.scene.arena_bank} draws no training rooms, so it cannot take "
-                                 f"{', '.join(clash)} (density rows, distance fields); switch {'them' if len(clash) > 1 else 'it'} off")
+                raise ValueError(f"scene.arena_bank={cfg.scene.arena_bank} draws no training rooms, so it cannot "
+                                 f"take {', '.join(clash)} (density rows, distance fields); switch "
+                                 f"{'them' if len(clash) > 1 else 'it'} off")
         if cfg.reward.revisit > 0.0 and not cfg.sensor.visit_memory:
             raise ValueError(f"reward.revisit={cfg.reward.revisit} needs sensor.visit_memory=true (its breadcrumbs)")
         # crumbs younger than revisit_age s are left out of r_revisit's count
@@ -216,8 +217,8 @@ class BaseNavEnv:
         if self._path_field:
             n = cfg.scene.reach_cells
             path = jnp.full((n, n), jnp.inf, jnp.float16) if trial.path is None else jnp.asarray(trial.path, jnp.float16)
-        obs = self._first_obs(k_ray, scene, start, goal, self._proprio(k_prop, prev_action, jnp.zeros(2), jnp.float32(0.0)),
-                              path)
+        proprio = self._proprio(k_prop, prev_action, jnp.zeros(2), jnp.float32(0.0))
+        obs = self._first_obs(k_ray, scene, start, goal, proprio, path)
         progress = None
         if cfg.sensor.progress_memory:
             progress = progress_memory.initial_progress(jnp.linalg.norm(goal - start[:2]))
