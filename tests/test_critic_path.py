@@ -15,6 +15,7 @@ from seanav_jax.envs.types import Observation, Trial
 from seanav_jax.ppo import networks
 
 from env_rollout import open_room
+from policy_files import ParamsOnlyTrainer, saved_policy
 
 QUIET = RandomizationConfig(obs_noise=False, cmd_noise=False, dynamics=False)
 
@@ -170,36 +171,13 @@ def test_only_the_critic_reads_it():
     assert float(jnp.max(jnp.abs(networks.value(params, obs) - networks.value(params, other)))) > 1e-4
 
 
-class _Trainer:
-    def __init__(self, cfg):
-        self.cfg = cfg
-
-    def init(self, key):
-        from typing import NamedTuple
-
-        from seanav_jax.io.policy import example_observation
-
-        class State(NamedTuple):
-            params: dict
-
-        return State(networks.init_policy(key, example_observation(self.cfg), self.cfg.ppo.network))
-
-
-def _file(tmp_path, cfg):
-    from seanav_jax.io.policy import example_observation, save_policy
-
-    params = jax.vmap(lambda k: networks.init_policy(k, example_observation(cfg), cfg.ppo.network))(
-        jax.random.split(jax.random.PRNGKey(0), 1))
-    return params, save_policy(tmp_path / "p.npz", params, cfg, {"commit": "test"})
-
-
 def test_init_policy_gives_the_files_critic_zero_rows(tmp_path):
     from seanav_jax.experiments.train import initial_params
 
     cfg = PRESETS["tiny"]
     run_cfg = replace(cfg, **{"env.sensor.critic_path": True, "env.sensor.visit_memory": True})
-    file_params, path = _file(tmp_path, cfg)
-    params, record = initial_params(str(path), _Trainer(run_cfg), 1, run_cfg)
+    file_params, path = saved_policy(tmp_path, cfg)
+    params, record = initial_params(str(path), ParamsOnlyTrainer(run_cfg), 1, run_cfg)
     k1 = run_cfg.env.sensor.visit_sectors + 1
     assert record["added_critic_inputs"] == 3 and record["added_memory_inputs"] == k1
     one = lambda tree: jax.tree.map(lambda x: jnp.asarray(x)[0], tree)  # noqa: E731
@@ -220,9 +198,9 @@ def test_init_policy_refuses_a_memory_after_the_files_critic_inputs(tmp_path, ca
 
     cfg = replace(PRESETS["tiny"], **{"env.sensor.critic_path": True})
     run_cfg = replace(cfg, **{"env.sensor.visit_memory": True})
-    _, path = _file(tmp_path, cfg)
+    _, path = saved_policy(tmp_path, cfg)
     with pytest.raises(SystemExit) as e:
-        initial_params(str(path), _Trainer(run_cfg), 1, run_cfg)
+        initial_params(str(path), ParamsOnlyTrainer(run_cfg), 1, run_cfg)
     err = capsys.readouterr().err
     assert e.value.code == 2 and "critic_path" in err and err.count("\n") == 1
 

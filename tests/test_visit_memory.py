@@ -18,6 +18,7 @@ from seanav_jax.ppo import networks
 from seanav_jax.ppo.memory_inputs import add_memory_inputs
 
 from env_rollout import open_room
+from policy_files import ParamsOnlyTrainer, saved_policy
 
 QUIET = RandomizationConfig(obs_noise=False, cmd_noise=False, dynamics=False)
 SMALL = NetworkConfig(hidden=(16, 8), encoder_hidden=(8,), latent=4, init_log_std=-0.5)
@@ -186,29 +187,6 @@ def test_network_takes_the_visits_and_zero_rows_keep_the_old_policy():
     assert float(jnp.max(jnp.abs(v1 - v0))) > 1e-3
 
 
-class _Trainer:
-    def __init__(self, cfg):
-        self.cfg = cfg
-
-    def init(self, key):
-        from typing import NamedTuple
-
-        from seanav_jax.io.policy import example_observation
-
-        class State(NamedTuple):
-            params: dict
-
-        return State(networks.init_policy(key, example_observation(self.cfg), self.cfg.ppo.network))
-
-
-def _file(tmp_path, cfg):
-    from seanav_jax.io.policy import example_observation, save_policy
-
-    params = jax.vmap(lambda k: networks.init_policy(k, example_observation(cfg), cfg.ppo.network))(
-        jax.random.split(jax.random.PRNGKey(0), 1))
-    return params, save_policy(tmp_path / "p.npz", params, cfg, {"commit": "test"})
-
-
 @pytest.mark.parametrize("file_memory", [False, True], ids=["plain_file", "progress_memory_file"])
 def test_init_policy_adds_the_visits_to_a_file_without_them(tmp_path, file_memory):
     from seanav_jax.experiments.train import initial_params
@@ -216,8 +194,8 @@ def test_init_policy_adds_the_visits_to_a_file_without_them(tmp_path, file_memor
     cfg = replace(PRESETS["tiny"], **{"env.sensor.progress_memory": file_memory})
     # the run has both memories: a plain file gets 2 + K + 1 zero rows, a progress-memory file K + 1
     run_cfg = replace(cfg, **{"env.sensor.progress_memory": True, "env.sensor.visit_memory": True})
-    file_params, path = _file(tmp_path, cfg)
-    params, record = initial_params(str(path), _Trainer(run_cfg), 1, run_cfg)
+    file_params, path = saved_policy(tmp_path, cfg)
+    params, record = initial_params(str(path), ParamsOnlyTrainer(run_cfg), 1, run_cfg)
     n_new = K + 1 + (0 if file_memory else 2)
     assert record["added_memory_inputs"] == n_new
     w = np.asarray(params["actor"]["mlp"][0]["w"])
@@ -231,9 +209,9 @@ def test_init_policy_refuses_a_memory_it_cannot_append(tmp_path, capsys):
     # the progress memory's inputs go before the visits': a visits-only file cannot take them
     cfg = replace(PRESETS["tiny"], **{"env.sensor.visit_memory": True})
     run_cfg = replace(cfg, **{"env.sensor.progress_memory": True})
-    _, path = _file(tmp_path, cfg)
+    _, path = saved_policy(tmp_path, cfg)
     with pytest.raises(SystemExit) as e:
-        initial_params(str(path), _Trainer(run_cfg), 1, run_cfg)
+        initial_params(str(path), ParamsOnlyTrainer(run_cfg), 1, run_cfg)
     assert e.value.code == 2 and "--init-policy" in capsys.readouterr().err
 
 

@@ -89,6 +89,20 @@ def distance_to_goal(free: jax.Array, goal_rc: jax.Array, cell, max_iters, weigh
     return d
 
 
+def _window(dist: jax.Array, half_extent, pos: jax.Array, reach: int) -> tuple[jax.Array, jax.Array]:
+    """The (2 reach + 1)^2 cells around ``pos``'s cell: their distances (K,) float32 (inf beyond
+    the grid; only the window is cast from ``dist``'s dtype) and centres (K, 2) x, y m."""
+    n = dist.shape[0]
+    cell = _cell_size(n, half_extent)
+    span = np.arange(-reach, reach + 1)
+    offsets = jnp.asarray(np.stack(np.meshgrid(span, span, indexing="ij"), -1).reshape(-1, 2), jnp.int32)
+    idx = cell_index(pos, half_extent, n)[None, :] + offsets  # (K, 2) row, col
+    inside = jnp.all((idx >= 0) & (idx < n), axis=-1)
+    safe = jnp.clip(idx, 0, n - 1)
+    window = jnp.where(inside, dist[safe[:, 0], safe[:, 1]].astype(jnp.float32), jnp.inf)
+    return window, (idx[:, ::-1].astype(jnp.float32) - (n - 1) / 2.0) * cell
+
+
 def path_direction(dist: jax.Array, half_extent, pos: jax.Array, to_goal: jax.Array,
                    reach: int = 2, straight_ratio: float = 1.09) -> jax.Array:
     """World-frame direction (2,) (not unit) for the guide reward at ``pos`` (2,) m, given
@@ -105,25 +119,14 @@ def path_direction(dist: jax.Array, half_extent, pos: jax.Array, to_goal: jax.Ar
     taken only where the path also keeps clear of obstacles. The window can see past a wall
     thinner than ``reach`` cells.
     """
-    n = dist.shape[0]
-    cell = _cell_size(n, half_extent)
     pos = jnp.asarray(pos, jnp.float32)
     to_goal = jnp.asarray(to_goal, jnp.float32)
-    rc = cell_index(pos, half_extent, n)
-
-    span = np.arange(-reach, reach + 1)
-    offsets = jnp.asarray(np.stack(np.meshgrid(span, span, indexing="ij"), -1).reshape(-1, 2), jnp.int32)
-    idx = rc[None, :] + offsets  # (K, 2) row, col
-    inside = jnp.all((idx >= 0) & (idx < n), axis=-1)
-    safe = jnp.clip(idx, 0, n - 1)
-    window = jnp.where(inside, dist[safe[:, 0], safe[:, 1]].astype(jnp.float32), jnp.inf)  # only the window cast
-
+    window, centres = _window(dist, half_extent, pos, reach)
     k = jnp.argmin(window)
     d_best = window[k]
-    centre = (idx[k, ::-1].astype(jnp.float32) - (n - 1) / 2.0) * cell  # (x, y)
-    direction = centre - pos
+    direction = centres[k] - pos
     step = jnp.linalg.norm(direction)
-    straight = d_best + step <= straight_ratio * jnp.linalg.norm(to_goal) + cell
+    straight = d_best + step <= straight_ratio * jnp.linalg.norm(to_goal) + _cell_size(dist.shape[0], half_extent)
     use_goal = ~jnp.isfinite(d_best) | straight | (step < 1e-6)
     return jnp.where(use_goal, to_goal, direction)
 
@@ -133,15 +136,6 @@ def path_distance(dist: jax.Array, half_extent, pos: jax.Array, reach: int = 2) 
     ``distance_to_goal``: the least dist[cell] + |centre - pos| over the (2 reach + 1)^2 cells
     around pos's cell, so that a position whose own cell is occupied (the robot beside an
     obstacle) still reads the path of the free cells next to it. inf when none is finite."""
-    n = dist.shape[0]
-    cell = _cell_size(n, half_extent)
     pos = jnp.asarray(pos, jnp.float32)
-    rc = cell_index(pos, half_extent, n)
-    span = np.arange(-reach, reach + 1)
-    offsets = jnp.asarray(np.stack(np.meshgrid(span, span, indexing="ij"), -1).reshape(-1, 2), jnp.int32)
-    idx = rc[None, :] + offsets  # (K, 2) row, col
-    inside = jnp.all((idx >= 0) & (idx < n), axis=-1)
-    safe = jnp.clip(idx, 0, n - 1)
-    centre = (idx[:, ::-1].astype(jnp.float32) - (n - 1) / 2.0) * cell  # (K, 2) x, y
-    via = dist[safe[:, 0], safe[:, 1]].astype(jnp.float32) + jnp.linalg.norm(centre - pos, axis=-1)
-    return jnp.min(jnp.where(inside, via, jnp.inf))
+    window, centres = _window(dist, half_extent, pos, reach)
+    return jnp.min(window + jnp.linalg.norm(centres - pos, axis=-1))
