@@ -9,7 +9,7 @@ in turn, each with ``scene.arena_bank_trials`` trials, from the seeds
 takes a uniform arena and one of its trials (``draw_from_bank``, jittable). The bank lives in
 the compiled program as constants (B x 64 obstacles: small).
 
-Drawing takes about 0.1 s per arena on one core. With the environment variable
+Drawing 2048 arenas of 8 trials took 26 s on one CPU core. With the environment variable
 ``SEANAV_ARENA_BANK_DIR`` set, ``arena_bank`` first looks there for the bank of its scene
 config (``bank_file``: a name from a hash of the whole SceneConfig), and writes a bank it drew
 there; ``python -m seanav_jax.experiments.draw_bank`` draws one ahead, so that a GPU piece

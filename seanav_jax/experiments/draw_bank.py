@@ -6,7 +6,7 @@
 takes the same config arguments as ``train`` (the bank depends on the whole scene config) and
 writes ``DIR/arena_bank_<B>_<hash>.npz``. A training run started with
 ``SEANAV_ARENA_BANK_DIR=DIR`` and the same arguments reads it instead of drawing the bank
-(about 0.1 s per arena on one core), so a GPU piece can carry the folder.
+(2048 arenas took 26 s on one CPU core), so a GPU piece can carry the folder.
 """
 from __future__ import annotations
 
