@@ -1,6 +1,6 @@
 """A plain env rollout under a policy's mean, shared by tests that compare against the env
 (test_record, test_export), cached so that one pytest process compiles it once; and an open
-room (test_progress_memory, test_visit_memory)."""
+room and a scan of physics steps (test_progress_memory, test_visit_memory, test_critic_path)."""
 import functools
 
 import jax
@@ -19,6 +19,17 @@ def open_room():
         ob = ob._replace(center=ob.center.at[i].set([cx, cy]), half=ob.half.at[i].set([hx, hy]),
                          active=ob.active.at[i].set(True))
     return Scene(ob, jnp.array([5.0, 5.0]), jnp.zeros(2))
+
+
+def physics_scan(env, state, action, steps: int):
+    """``steps`` of ``env.physics_step`` (no auto-reset) from ``state`` under the constant ``action``
+    -> (states, transitions), stacked; traceable, for the memory tests' jitted rollouts."""
+
+    def body(s, _):
+        s, tr = env.physics_step(s, action)
+        return s, (s, tr)
+
+    return jax.lax.scan(body, state, None, length=steps)[1]
 
 
 STEPS = 75  # control steps of every rollout (1.5 s at 50 Hz)

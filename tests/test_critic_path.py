@@ -14,7 +14,7 @@ from seanav_jax.envs.path_guide import distance_to_goal, path_distance
 from seanav_jax.envs.types import Observation, Trial
 from seanav_jax.ppo import networks
 
-from env_rollout import open_room
+from env_rollout import open_room, physics_scan
 from policy_files import ParamsOnlyTrainer, saved_policy
 
 QUIET = RandomizationConfig(obs_noise=False, cmd_noise=False, dynamics=False)
@@ -81,12 +81,7 @@ def _rollout(on: bool):
     @chex.assert_max_traces(n=1)
     def run(key, action):
         state = env.reset(key)
-
-        def body(s, _):
-            s, _ = env.physics_step(s, action)
-            return s, s
-
-        return state, jax.lax.scan(body, state, None, length=60)[1]
+        return state, physics_scan(env, state, action, 60)[0]
 
     return jax.jit(run)
 

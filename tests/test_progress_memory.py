@@ -18,7 +18,7 @@ from seanav_jax.envs.types import Observation, Trial
 from seanav_jax.ppo import networks
 from seanav_jax.ppo.memory_inputs import add_memory_inputs
 
-from env_rollout import open_room
+from env_rollout import open_room, physics_scan
 
 QUIET = RandomizationConfig(obs_noise=False, cmd_noise=False, dynamics=False)
 SMALL = NetworkConfig(hidden=(16, 8), encoder_hidden=(8,), latent=4, init_log_std=-0.5)
@@ -88,12 +88,7 @@ def _rollout(memory: bool):
     @chex.assert_max_traces(n=1)
     def run(key, trial, action):
         state = env.reset_to(key, open_room(), trial)
-
-        def body(s, _):
-            s, tr = env.physics_step(s, action)
-            return s, (s, tr)
-
-        return state, jax.lax.scan(body, state, None, length=100)[1]
+        return state, physics_scan(env, state, action, 100)
 
     return jax.jit(run)
 

@@ -17,7 +17,7 @@ from seanav_jax.envs.visit_memory import FAR, drop_crumb, initial_crumbs, sector
 from seanav_jax.ppo import networks
 from seanav_jax.ppo.memory_inputs import add_memory_inputs
 
-from env_rollout import open_room
+from env_rollout import open_room, physics_scan
 from policy_files import ParamsOnlyTrainer, saved_policy
 
 QUIET = RandomizationConfig(obs_noise=False, cmd_noise=False, dynamics=False)
@@ -103,12 +103,7 @@ def _rollout(visits: bool):
     @chex.assert_max_traces(n=1)
     def run(key, trial, action):
         state = env.reset_to(key, open_room(), trial)
-
-        def body(s, _):
-            s, _ = env.physics_step(s, action)
-            return s, s
-
-        return state, jax.lax.scan(body, state, None, length=150)[1]
+        return state, physics_scan(env, state, action, 150)[0]
 
     return jax.jit(run)
 

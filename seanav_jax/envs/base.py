@@ -125,6 +125,12 @@ def body_circles(cfg: EnvConfig, expanded: bool) -> tuple[np.ndarray, np.ndarray
     return centers, radii
 
 
+def room_field(cfg: EnvConfig) -> dict:
+    """``training_room``'s distance-field arguments for ``cfg``: the rooms carry the field for
+    r_guide's path (``reward.guide_path``) and the critic's path distance (``sensor.critic_path``)."""
+    return dict(path_field=cfg.reward.guide_path or cfg.sensor.critic_path, path_clearance=cfg.reward.guide_clearance)
+
+
 def _clip_norm(v: jax.Array, limit) -> jax.Array:
     n = jnp.linalg.norm(v)
     return v * jnp.minimum(1.0, limit / jnp.maximum(n, 1e-9))
@@ -170,8 +176,6 @@ class BaseNavEnv:
         self._phys_circles = (jnp.asarray(phys_c), jnp.asarray(phys_r))
         self._exp_circles = (jnp.asarray(exp_c), jnp.asarray(exp_r))
         self._same_centres = bool(np.array_equal(phys_c, exp_c))  # then one SDF serves both shapes
-        # the rooms' distance-to-goal field: r_guide's path and the critic's path distance
-        self._path_field = cfg.reward.guide_path or cfg.sensor.critic_path
         if cfg.scene.arena_bank:
             clash = [name for name, on in (("scene.curriculum", cfg.scene.curriculum),
                                            ("reward.guide_path", cfg.reward.guide_path),
@@ -197,7 +201,7 @@ class BaseNavEnv:
         k_room, k_rest, k_level = jax.random.split(key, 3)
         if sc.arena_bank:
             return self.reset_to(k_rest, *arena_bank.draw_from_bank(self._bank, k_room))
-        field = dict(path_field=self._path_field, path_clearance=self.cfg.reward.guide_clearance)
+        field = room_field(self.cfg)
         if not sc.curriculum:
             return self.reset_to(k_rest, *training_room(k_room, sc, **field))
         level = curriculum.initial_level(k_level, sc.curriculum_start_rows, sc.grid[0])
@@ -214,7 +218,7 @@ class BaseNavEnv:
         goal = jnp.asarray(trial.goal, jnp.float32)
         s = cfg.reward.stuck_samples
         path = None
-        if self._path_field:
+        if room_field(cfg)["path_field"]:
             n = cfg.scene.reach_cells
             path = jnp.full((n, n), jnp.inf, jnp.float16) if trial.path is None else jnp.asarray(trial.path, jnp.float16)
         proprio = self._proprio(k_prop, prev_action, jnp.zeros(2), jnp.float32(0.0))
@@ -249,9 +253,7 @@ class BaseNavEnv:
         priority = (~states.spare_fresh).astype(jnp.float32) + 0.5 * jax.random.uniform(k_pick, (n,))
         _, idx = lax.top_k(priority, m)
         sc = self.cfg.scene
-        # from cfg, as ppo/sharding.py's mirror of this function does
-        field = dict(path_field=self.cfg.reward.guide_path or self.cfg.sensor.critic_path,
-                     path_clearance=self.cfg.reward.guide_clearance)
+        field = room_field(self.cfg)
         if sc.arena_bank:
             scenes, trials = jax.vmap(lambda k: arena_bank.draw_from_bank(self._bank, k))(jax.random.split(k_rooms, m))
         elif sc.curriculum:

@@ -107,6 +107,7 @@ def refresh_spares_sharded(env, states, key, n_devices: int):
     repeated), all-gathered, and each device writes the ones that land in its shard. Mirrors
     base.py line by line; tests/test_multidevice.py compares the two.
     """
+    from seanav_jax.envs.base import room_field
     from seanav_jax.envs.scenes import training_room
 
     n_local = states.step.shape[0]
@@ -120,8 +121,7 @@ def refresh_spares_sharded(env, states, key, n_devices: int):
     padded = jnp.minimum(jnp.arange(per * n_devices), m - 1)  # padded with the last room; dropped below
     room_keys = jax.random.split(k_rooms, m)[padded]
     sc = env.cfg.scene
-    field = dict(path_field=env.cfg.reward.guide_path or env.cfg.sensor.critic_path,
-                 path_clearance=env.cfg.reward.guide_clearance)
+    field = room_field(env.cfg)
     if sc.curriculum:  # each room from its env's level, as base.py
         levels = lax.all_gather(states.level, AXIS, tiled=True)[idx][padded]
         rooms = jax.vmap(lambda k, r: training_room(k, sc, row=r, **field))(my_block(room_keys, 0),
