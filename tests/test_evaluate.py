@@ -250,11 +250,12 @@ def test_training_rows_are_the_training_draws_of_those_rows(tmp_path, capsys):
     policy = save_constant_policies(tmp_path / "p.npz", PRESETS["tiny"], [0.5, 0.0, 0.0])
     out = tmp_path / "r.json"
     # in this process, so that the rooms' draw compiled above serves the command too
-    assert evaluate.main(["--training-rows", "9,0", "--trials", "3", "--seeds", "2", "--horizon", "1",
-                          "--policy", str(policy), "--json", str(out)]) == 0
+    assert evaluate.main(["--training-rows", "9,0", "--trials", "3", "--seeds", "2", "--first-seed", "1",
+                          "--horizon", "1", "--policy", str(policy), "--json", str(out)]) == 0
     res = json.loads(out.read_text())
     assert set(res) == {"train_row_0", "train_row_9", "provenance"}  # rows alone: no difficulties
     assert res["train_row_9"]["trials"] == 3 and res["provenance"]["training_room_seed"] == TRAINING_ROOM_SEED
+    assert res["provenance"]["first_seed"] == 1
     out.unlink()
 
     for bad in ("10", "x", "-1", ","):
@@ -264,3 +265,30 @@ def test_training_rows_are_the_training_draws_of_those_rows(tmp_path, capsys):
         err = capsys.readouterr().err.strip()
         assert e.value.code == 2 and not out.exists()
         assert len(err.splitlines()) == 1 and "--training-rows" in err and "0-9" in err, err
+
+
+def test_first_seed_starts_the_sweep_at_a_later_evaluation_seed():
+    from seanav_jax.experiments.evaluate import difficulty_suites, training_row_suites
+
+    sc = PRESETS["tiny"].env.scene
+    leaves = lambda suite: jax.tree.leaves(suite[:2])  # noqa: E731  (scenes, trials)
+    whole, later = difficulty_suites("medium", 2, 3, sc), difficulty_suites("medium", 2, 2, sc, first_seed=1)
+    for a, b in zip(leaves(whole), leaves(later)):
+        np.testing.assert_array_equal(np.asarray(a[1:]), np.asarray(b))  # seeds 1, 2 of the whole sweep
+    assert not np.array_equal(np.asarray(whole[1].goal[0]), np.asarray(later[1].goal[0]))
+    rows, rows_later = training_row_suites([5], 2, 2, sc), training_row_suites([5], 2, 1, sc, first_seed=1)
+    np.testing.assert_array_equal(np.asarray(rows["train_row_5"][1].goal[1]),
+                                  np.asarray(rows_later["train_row_5"][1].goal[0]))
+
+
+@pytest.mark.parametrize("tool", ["evaluate", "failures"])
+def test_negative_first_seed_is_a_one_line_error(tool, capsys, tmp_path):
+    import importlib
+
+    main = importlib.import_module(f"seanav_jax.experiments.{tool}").main
+    out = tmp_path / "r.json"
+    with pytest.raises(SystemExit) as e:
+        main(["--difficulty", "easy", "--first-seed", "-2", "--json", str(out)])
+    err = capsys.readouterr().err.strip()
+    assert e.value.code == 2 and not out.exists()
+    assert len(err.splitlines()) == 1 and "--first-seed -2" in err and "valid: a whole number >= 0" in err, err

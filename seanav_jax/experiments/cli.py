@@ -36,6 +36,19 @@ def add_policy_seed_flag(p: argparse.ArgumentParser, verb: str) -> None:
                         "seed i takes training seed i mod the file's seeds)")
 
 
+def add_first_seed_flag(p: argparse.ArgumentParser) -> None:
+    """``--first-seed N`` (default 0): the sweep's evaluation seeds are N .. N + --seeds - 1."""
+    p.add_argument("--first-seed", type=int, default=0, metavar="N",
+                   help="the first evaluation seed (default 0): seeds N .. N + --seeds - 1 draw the arenas "
+                        "(seed s from 1000 + s), and the i-th of them takes training seed i mod the file's "
+                        "seeds; a sweep apart from the one that picked a policy")
+
+
+def first_seed_error(value: int) -> str | None:
+    """None for a valid --first-seed (a whole number >= 0), else the one-line error."""
+    return None if value >= 0 else f"--first-seed {value} is not an evaluation seed; valid: a whole number >= 0"
+
+
 def load_policy_or_fail(path, policy_seed: int | None = None):
     """``io.policy.load_policy(path)`` -> (params, cfg, provenance), with a one-line error
     (exit 2) for a bad file or a ``--policy-seed`` that the file does not hold."""

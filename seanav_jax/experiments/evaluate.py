@@ -27,7 +27,8 @@ from seanav_jax.envs.base import BaseNavEnv
 from seanav_jax.envs.legged_nav import WalkerError, make_env, walker_provenance, with_tier
 from seanav_jax.envs.scenes import ARENA_GAP
 from seanav_jax.envs.types import Scene, Trial
-from seanav_jax.experiments.cli import ArgumentParser, add_policy_seed_flag, fail, load_policy_seeds_or_fail, parse_list
+from seanav_jax.experiments.cli import (ArgumentParser, add_first_seed_flag, add_policy_seed_flag, fail, first_seed_error,
+                                       load_policy_seeds_or_fail, parse_list)
 from seanav_jax.io.policy import POLICY_HELP, SHIPPED_POLICY
 from seanav_jax.io.provenance import provenance
 from seanav_jax.ppo.networks import policy_log_std, policy_mean
@@ -209,17 +210,19 @@ def traps_error(value: int | None) -> str | None:
 
 
 def difficulty_suites(difficulty: str, trials: int, seeds: int, scene_cfg,
-                      arena_gap: float = ARENA_GAP, traps: int | None = None) -> tuple[Scene, Trial, dict]:
-    """Arenas and trials for every evaluation seed: leaves (S, N, ...), plus scene stats.
+                      arena_gap: float = ARENA_GAP, traps: int | None = None,
+                      first_seed: int = 0) -> tuple[Scene, Trial, dict]:
+    """Arenas and trials for evaluation seeds first_seed .. first_seed + seeds - 1 (seed s draws
+    from 1000 + s): leaves (S, N, ...), plus scene stats.
 
     arena_gap: m kept between boxes and pillars; traps: U/L wall traps per arena (None: the
     difficulty's own, scenes.TRAPS). Boxes and pillars make up the coverage the traps leave.
-    Raises ValueError when seed 0's arenas miss the difficulty's coverage by more than the
-    tolerance (a gap too wide to pack them, or too many traps to fit)."""
+    Raises ValueError when the first seed's arenas miss the difficulty's coverage by more than
+    the tolerance (a gap too wide to pack them, or too many traps to fit)."""
     from seanav_jax.envs.scenes import COVERAGE_TOLERANCE, DIFFICULTIES, TRAPS, eval_suite, scene_stats
 
     per_seed = [eval_suite(difficulty, trials, seed=1000 + s, scene_cfg=scene_cfg, min_gap=arena_gap, n_traps=traps)
-                for s in range(seeds)]
+                for s in range(first_seed, first_seed + seeds)]
     stats = scene_stats(per_seed[0][0])
     target = DIFFICULTIES[difficulty]
     least, most = (1.0 - COVERAGE_TOLERANCE) * target, (1.0 + COVERAGE_TOLERANCE) * target
@@ -233,13 +236,13 @@ def difficulty_suites(difficulty: str, trials: int, seeds: int, scene_cfg,
 
 
 def suites_or_fail(names, trials: int, seeds: int, scene_cfg, arena_gap: float = ARENA_GAP,
-                   traps: int | None = None) -> dict:
+                   traps: int | None = None, first_seed: int = 0) -> dict:
     """Difficulty name -> ``difficulty_suites``, for a CLI: arenas that miss their coverage are a
     one-line error (exit 2)."""
     suites = {}
     for d in names:
         try:
-            suites[d] = difficulty_suites(d, trials, seeds, scene_cfg, arena_gap, traps)
+            suites[d] = difficulty_suites(d, trials, seeds, scene_cfg, arena_gap, traps, first_seed)
         except ValueError as e:
             fail(str(e))
     return suites
@@ -256,9 +259,10 @@ def _training_room_draw(scene_cfg):
     return jax.jit(jax.vmap(lambda k, r: training_room(k, scene_cfg, row=r), in_axes=(0, None)))
 
 
-def training_row_suites(rows, trials: int, seeds: int, scene_cfg) -> dict:
+def training_row_suites(rows, trials: int, seeds: int, scene_cfg, first_seed: int = 0) -> dict:
     """``train_row_R`` -> (scenes, trials, stats) for each density row R of ``scene_cfg.grid``:
-    ``trials`` training rooms per seed drawn as training draws them at that row
+    ``trials`` training rooms per seed s (first_seed .. first_seed + seeds - 1, keys from
+    PRNGKey(TRAINING_ROOM_SEED + s)) drawn as training draws them at that row
     (``scenes.training_room(..., row=R)``, with the policy's own room settings: sizes, gap,
     detour goals, reachability), one trial each; leaves (S, N, ...)."""
     from seanav_jax.envs.scenes import scene_stats
@@ -267,7 +271,7 @@ def training_row_suites(rows, trials: int, seeds: int, scene_cfg) -> dict:
     suites = {}
     for row in rows:
         per_seed = []
-        for s in range(seeds):
+        for s in range(first_seed, first_seed + seeds):
             scenes, tr = draw(jax.random.split(jax.random.PRNGKey(TRAINING_ROOM_SEED + s), trials), jnp.int32(row))
             per_seed.append((scenes, Trial(tr.start, tr.goal)))
         stacked = _stack_seeds(per_seed)
@@ -285,16 +289,17 @@ def training_rows_or_fail(text: str, n_rows: int) -> list[int]:
     return sorted(set(int(t) for t in items))
 
 
-def file_suites(path: str, trials: int, seeds: int, scene_cfg) -> tuple[str, Scene, Trial, dict]:
+def file_suites(path: str, trials: int, seeds: int, scene_cfg, first_seed: int = 0) -> tuple[str, Scene, Trial, dict]:
     """A scene file's arena (JSON or a mesh) repeated for each trial: its own trials (cycled to
-    ``trials``) or reachable pairs sampled per seed. A mesh's stats include ``mesh_fit``."""
+    ``trials``) or reachable pairs sampled per seed (seed s from 1000 + s, s from first_seed).
+    A mesh's stats include ``mesh_fit``."""
     from seanav_jax.envs.scene_file import sample_trials
     from seanav_jax.envs.scene_io import load_any_scene
     from seanav_jax.envs.scenes import scene_stats
 
     scene, file_trials, name, fit = load_any_scene(path, scene_cfg)
     per_seed = []
-    for s in range(seeds):
+    for s in range(first_seed, first_seed + seeds):
         tr = file_trials if file_trials is not None else sample_trials(scene, trials, seed=1000 + s)
         idx = np.arange(trials) % tr.goal.shape[0]
         tr = Trial(jnp.asarray(tr.start)[idx], jnp.asarray(tr.goal)[idx])
@@ -377,6 +382,7 @@ def build_parser() -> ArgumentParser:
                         "training rooms drawn as its training drew them (suites train_row_R)")
     p.add_argument("--trials", type=int, default=100, help="trials per seed (default 100)")
     p.add_argument("--seeds", type=int, default=3, help="evaluation seeds (default 3)")
+    add_first_seed_flag(p)
     p.add_argument("--policy", default=str(SHIPPED_POLICY), help=POLICY_HELP)
     add_policy_seed_flag(p, "evaluate")
     p.add_argument("--json", default=None, metavar="OUT", help="write the results JSON here")
@@ -414,6 +420,8 @@ def main(argv=None) -> int:
     args = build_parser().parse_args(argv)
     if args.trials < 1 or args.seeds < 1 or args.horizon <= 0:
         fail("--trials and --seeds must be >= 1 and --horizon > 0")
+    if error := first_seed_error(args.first_seed):
+        fail(error)
     if not 0.0 <= args.ray_dropout < 1.0:
         fail(f"--ray-dropout {args.ray_dropout} is not a probability in [0, 1)")
     if error := action_noise_error(args.action_noise):
@@ -453,19 +461,21 @@ def main(argv=None) -> int:
         print(f"note: {args.policy} was trained on the {trained_tier} tier; evaluating it on the {cfg.env.tier} tier "
               "(same observation and action shapes)")
     t0 = time.time()
-    suites = suites_or_fail(names, args.trials, args.seeds, cfg.env.scene, args.arena_gap, args.traps)
+    suites = suites_or_fail(names, args.trials, args.seeds, cfg.env.scene, args.arena_gap, args.traps,
+                            args.first_seed)
     for path in args.scene:
         try:
-            name, scenes, trials, stats = file_suites(path, args.trials, args.seeds, cfg.env.scene)
+            name, scenes, trials, stats = file_suites(path, args.trials, args.seeds, cfg.env.scene, args.first_seed)
         except SceneFormatError as e:
             fail(str(e))
         suites[name] = (scenes, trials, stats)
     if args.training_rows:
         rows = training_rows_or_fail(args.training_rows, cfg.env.scene.grid[0])
-        suites.update(training_row_suites(rows, args.trials, args.seeds, cfg.env.scene))
+        suites.update(training_row_suites(rows, args.trials, args.seeds, cfg.env.scene, args.first_seed))
     results = evaluate_policy(params, cfg, suites, seed=args.seed, horizon_s=args.horizon,
                               action_noise=args.action_noise)
     results["provenance"] = provenance(time.time() - t0, policy=str(args.policy), policy_seed=args.policy_seed,
+                                       first_seed=args.first_seed,
                                        training_room_seed=TRAINING_ROOM_SEED if args.training_rows else None,
                                        seed=args.seed, tier=cfg.env.tier, trained_tier=trained_tier,
                                        ray_dropout=args.ray_dropout, action_noise=args.action_noise,

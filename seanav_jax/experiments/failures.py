@@ -1,8 +1,8 @@
 """Why trials fail: the evaluator's trials, with every failure sorted by how it ended.
 
     python -m seanav_jax.experiments.failures [--policy PATH] [--difficulty hard] [--trials 100]
-        [--seeds 1] [--horizon 20] [--seed 0] [--freeze-s 4] [--near 0.6] [--randomization on|off]
-        [--json OUT]
+        [--seeds 1] [--first-seed 0] [--horizon 20] [--seed 0] [--freeze-s 4] [--near 0.6]
+        [--randomization on|off] [--json OUT]
 
 The trials are ``evaluate``'s (same arenas, same policy seeds, same rollout noise for the same
 --seed), so the SR printed here is evaluate's for those seeds. A failure is a trial that did
@@ -51,7 +51,8 @@ import numpy as np
 
 from seanav_jax.envs.scenes import ARENA_GAP
 from seanav_jax.envs.types import Obstacles
-from seanav_jax.experiments.cli import ArgumentParser, add_policy_seed_flag, fail, load_policy_seeds_or_fail, parse_list
+from seanav_jax.experiments.cli import (ArgumentParser, add_first_seed_flag, add_policy_seed_flag, fail, first_seed_error,
+                                       load_policy_seeds_or_fail, parse_list)
 from seanav_jax.io.policy import POLICY_HELP, SHIPPED_POLICY
 from seanav_jax.io.provenance import provenance
 
@@ -262,9 +263,10 @@ def _failure_runner(cfg, horizon_s: float, action_noise: float):
 
 def failure_report(params, cfg, difficulties, trials: int, seeds: int, horizon_s: float, seed: int,
                    freeze_s: float, near: float, action_noise: float = 0.0, arena_gap: float = ARENA_GAP,
-                   traps: int | None = None) -> dict:
+                   traps: int | None = None, first_seed: int = 0) -> dict:
     """Per difficulty: SR (%), ``classify``'s counts and the looping failures' count, summed
-    over the evaluation seeds, with ``by_detour``, ``suite_sha`` and ``failed_trials``."""
+    over the evaluation seeds (first_seed .. first_seed + seeds - 1, as evaluate's), with
+    ``by_detour``, ``suite_sha`` and ``failed_trials``."""
     from seanav_jax.envs import geometry
     from seanav_jax.envs.scenes import N_WALLS
     from seanav_jax.experiments.evaluate import difficulty_suites
@@ -277,7 +279,7 @@ def failure_report(params, cfg, difficulties, trials: int, seeds: int, horizon_s
     sdf = jax.jit(jax.vmap(jax.vmap(geometry.obstacle_sdf)))
     out = {}
     for d in difficulties:
-        scenes, trials_, _ = difficulty_suites(d, trials, seeds, cfg.env.scene, arena_gap, traps)
+        scenes, trials_, _ = difficulty_suites(d, trials, seeds, cfg.env.scene, arena_gap, traps, first_seed)
         outcome, xy, cmd, end, obs = jax.device_get(run(p, scenes, trials_, jax.random.split(jax.random.PRNGKey(seed), seeds)))
         end_sdf = np.asarray(sdf(jnp.asarray(end), scenes.obstacles))
         host_scenes, host_trials = flat_seeds(jax.device_get((scenes, trials_)))
@@ -335,6 +337,7 @@ def build_parser() -> ArgumentParser:
     p.add_argument("--difficulty", default="hard", help="comma-separated: easy, medium, hard (default hard)")
     p.add_argument("--trials", type=int, default=100, help="trials per seed (default 100)")
     p.add_argument("--seeds", type=int, default=1, help="evaluation seeds (default 1)")
+    add_first_seed_flag(p)
     p.add_argument("--horizon", type=float, default=20.0, help="seconds per trial (default 20)")
     p.add_argument("--seed", type=int, default=0, help="PRNG seed of the rollouts' noise (as evaluate's --seed)")
     p.add_argument("--freeze-s", type=float, default=4.0, help="a failure is frozen if it moved < 0.1 m in its last S s")
@@ -363,7 +366,7 @@ def main(argv=None) -> int:
     for flag, value in (("--horizon", args.horizon), ("--freeze-s", args.freeze_s), ("--near", args.near)):
         if not (value > 0 and np.isfinite(value)):
             fail(f"{flag} {value}: must be a positive number of {'m' if flag == '--near' else 's'}", PROG)
-    if error := action_noise_error(args.action_noise):
+    if error := action_noise_error(args.action_noise) or first_seed_error(args.first_seed):
         fail(error, PROG)
     if error := arena_gap_error(args.arena_gap) or traps_error(args.traps):
         fail(error, PROG)
@@ -374,11 +377,12 @@ def main(argv=None) -> int:
     t0 = time.time()
     try:
         report = failure_report(params, cfg, difficulties, args.trials, args.seeds, args.horizon, args.seed,
-                                args.freeze_s, args.near, args.action_noise, args.arena_gap, args.traps)
+                                args.freeze_s, args.near, args.action_noise, args.arena_gap, args.traps,
+                                args.first_seed)
     except ValueError as e:
         fail(str(e), PROG)
     report["provenance"] = {**provenance(time.time() - t0, policy=args.policy, policy_seed=args.policy_seed),
-                            "seed": args.seed, "freeze_s": args.freeze_s, "near_m": args.near,
+                            "seed": args.seed, "first_seed": args.first_seed, "freeze_s": args.freeze_s, "near_m": args.near,
                             "action_noise": args.action_noise, "arena_gap_m": args.arena_gap, "traps": args.traps,
                             "randomization": args.randomization}
     print(format_report(report))
