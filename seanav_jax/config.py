@@ -533,6 +533,24 @@ def replace(cfg, **changes):
     return dataclasses.replace(cfg, **flat)
 
 
+# The shipped seanav_fan policy's training (README, 'Second shipped policy'): the paper's learner
+# and batch with the episode ended at a collision, no extra head length, a 360° fan of 61
+# rays, training goals >= 5 m away, the collision term doubled, training obstacles placed
+# 5 cm apart as the evaluation's are, and the density curriculum; 1e8 steps x 3 seeds.
+FAN_PRESET = replace(TrainConfig(), **{
+    "total_steps": 100_000_000, "env.terminate_on_collision": True, "env.body.head_extra": 0.0,
+    "env.sensor.n_rays": 61, "env.sensor.fov": (-math.pi, math.pi), "env.scene.min_goal_distance": 5.0,
+    "env.reward.collision": 600.0, "env.scene.obstacle_gap": 0.05, "env.scene.curriculum": True})
+
+# The shipped seanav_detour policy's training (README, 'Third shipped policy'): the fan in the
+# detour rooms (half the episodes' goals drawn behind obstacles, the evaluation's box and pillar
+# sizes and box share, a reachable fallback goal) with the visit memory and the revisit penalty;
+# 1e8 steps x 3 seeds. The shipped file is master seed 1: train --preset detour --seed 1.
+DETOUR_PRESET = replace(FAN_PRESET, **{
+    "env.scene.reachable_fallback": True, "env.scene.box_side": (0.5, 1.3), "env.scene.pillar_radius": (0.15, 0.35),
+    "env.scene.box_fraction": 0.75, "env.scene.detour_goal_share": 0.5, "env.sensor.visit_memory": True,
+    "env.reward.revisit": 2.0})
+
 PRESETS = {
     # The paper's geometry: 1280 envs x 48 steps, three seeds vmapped, on one GPU.
     "paper": TrainConfig(),
@@ -541,14 +559,8 @@ PRESETS = {
     # a useful policy needs the GPU preset (success rises after ~15M steps).
     "cpu": TrainConfig(total_steps=2_600_000, seeds=1, chunk_updates=10,
                        ppo=PPOConfig(num_envs=128, unroll=48)),
-    # The shipped seanav_fan policy's training (README, 'Second shipped policy'): the paper's learner
-    # and batch with the episode ended at a collision, no extra head length, a 360° fan of 61
-    # rays, training goals >= 5 m away, the collision term doubled, training obstacles placed
-    # 5 cm apart as the evaluation's are, and the density curriculum; 1e8 steps x 3 seeds.
-    "fan": replace(TrainConfig(), **{
-        "total_steps": 100_000_000, "env.terminate_on_collision": True, "env.body.head_extra": 0.0,
-        "env.sensor.n_rays": 61, "env.sensor.fov": (-math.pi, math.pi), "env.scene.min_goal_distance": 5.0,
-        "env.reward.collision": 600.0, "env.scene.obstacle_gap": 0.05, "env.scene.curriculum": True}),
+    "fan": FAN_PRESET,
+    "detour": DETOUR_PRESET,
     # Seconds, for tests and smoke runs.
     "tiny": TrainConfig(total_steps=2 * 16 * 8, seeds=1, chunk_updates=1,
                         ppo=PPOConfig(num_envs=16, unroll=8, num_minibatches=2, epochs=1,

@@ -19,7 +19,7 @@ from seanav_jax.envs.sensors import world_to_body
 from seanav_jax.envs.types import Observation, Trial
 from seanav_jax.envs.visit_memory import FAR
 from seanav_jax.experiments import export
-from seanav_jax.io.policy import FAN_POLICY, SHIPPED_POLICY, example_observation, load_policy, save_policy
+from seanav_jax.io.policy import DETOUR_POLICY, FAN_POLICY, SHIPPED_POLICY, example_observation, load_policy, save_policy
 from seanav_jax.ppo.networks import init_policy, policy_mean
 
 from env_rollout import STEPS, env_rollout
@@ -70,15 +70,21 @@ def test_numpy_module_equals_the_jax_policy_on_random_inputs(shipped):
     np.testing.assert_allclose(policy.saturate(np.array([5.0, -5.0, 0.5])), [2.0, -1.0, 0.5])
 
 
-def test_numpy_module_equals_the_fan_policy(tmp_path):
-    """The 61-ray, 360° fan policy exports as the 31-ray one does, and says which bearings it reads."""
-    params, cfg, _ = load_policy(FAN_POLICY)
+@pytest.mark.parametrize("path", [FAN_POLICY, DETOUR_POLICY], ids=["seanav_fan", "seanav_detour"])
+def test_numpy_module_equals_the_shipped_fan_policies(tmp_path, path):
+    """The 61-ray, 360° fan policies export as the 31-ray one does and say which bearings they
+    read; seanav_detour also takes the visit memory's crumb counts."""
+    params, cfg, _ = load_policy(path)
     export.export_policy(params, cfg, tmp_path, seed=0, with_onnx=False)
     policy = import_module(tmp_path / "seanav_policy.py").Policy.load(tmp_path / "policy_weights.npz")
     assert policy.n_rays == 61 and np.allclose(policy.fov, (-np.pi, np.pi))
+    assert policy.visit_memory == cfg.env.sensor.visit_memory == (path == DETOUR_POLICY)
     obs = random_observations(cfg, 16)
+    if cfg.env.sensor.visit_memory:
+        obs = obs._replace(visits=np.random.default_rng(3).integers(0, 12, (16, cfg.env.sensor.visit_sectors + 1))
+                           .astype(np.float32))
     want = np.asarray(policy_mean(jax.tree.map(lambda x: x[0], params), jax.tree.map(jnp.asarray, obs)))
-    np.testing.assert_allclose(policy.mean(obs.rays, obs.proprio, obs.goal), want, atol=TOL)
+    np.testing.assert_allclose(policy.mean(obs.rays, obs.proprio, obs.goal, visits=obs.visits), want, atol=TOL)
 
 
 def test_exported_module_imports_only_numpy(shipped):

@@ -10,14 +10,14 @@ import pytest
 from seanav_jax.config import PRESETS
 from seanav_jax.experiments.evaluate import difficulty_suites, evaluate_policy
 from seanav_jax.experiments.train import build_parser, resolve_config
-from seanav_jax.io.policy import FAN_POLICY, SHIPPED_POLICIES, SHIPPED_POLICY, load_policy, policy_path
+from seanav_jax.io.policy import DETOUR_POLICY, FAN_POLICY, SHIPPED_POLICIES, SHIPPED_POLICY, load_policy, policy_path
 
 RESULTS = Path(__file__).resolve().parents[1] / "results" / "eval"
 TRIALS = 24
 # A 24-trial estimate of a rate near 50 % has a standard error of about 10 points.
 MARGIN = 25.0
 # The card each policy was trained on, as its provenance names it.
-CARDS = {"seanav_base": "H100", "seanav_fan": "H200"}
+CARDS = {"seanav_base": "H100", "seanav_fan": "H200", "seanav_detour": "H100"}
 
 
 @pytest.mark.parametrize("name", sorted(SHIPPED_POLICIES))
@@ -29,19 +29,21 @@ def test_shipped_policy_file_and_provenance(name):
     assert json.loads(SHIPPED_POLICIES[name].with_suffix(".json").read_text()) == prov
 
 
-def test_fan_preset_is_the_fan_policy_run():
-    """`train --preset fan` resolves to the config the shipped fan policy was trained with, and so
-    does the command its provenance records (--set flags on the paper preset)."""
-    _, cfg, prov = load_policy(FAN_POLICY)
-    assert PRESETS["fan"] == cfg
-    argv = shlex.split(prov["command"])[1:]
-    assert resolve_config(build_parser().parse_args(argv))[0] == cfg
-    assert resolve_config(build_parser().parse_args(["--preset", "fan"]))[0] == cfg
+@pytest.mark.parametrize("preset, path, master_seed", [("fan", FAN_POLICY, 0), ("detour", DETOUR_POLICY, 1)])
+def test_preset_is_the_shipped_policy_run(preset, path, master_seed):
+    """`train --preset NAME` resolves to the config the shipped policy was trained with, and so does
+    the command its provenance records (--set flags on the paper or the fan preset)."""
+    _, cfg, prov = load_policy(path)
+    assert PRESETS[preset] == cfg
+    args = build_parser().parse_args(shlex.split(prov["command"])[1:])
+    assert resolve_config(args)[0] == cfg and args.seed == prov["master_seed"] == master_seed
+    assert resolve_config(build_parser().parse_args(["--preset", preset]))[0] == cfg
     assert cfg.ppo == PRESETS["paper"].ppo and cfg.env != PRESETS["paper"].env  # the paper's learner, another env
 
 
 def test_shipped_names_resolve_and_paths_win(tmp_path, monkeypatch):
     assert policy_path("seanav_fan") == FAN_POLICY and policy_path("seanav_base") == SHIPPED_POLICY
+    assert policy_path("seanav_detour") == DETOUR_POLICY
     assert policy_path("runs/x/policy.npz") == Path("runs/x/policy.npz")
     monkeypatch.chdir(tmp_path)
     (tmp_path / "seanav_fan").write_text("a file of that name")
@@ -49,7 +51,8 @@ def test_shipped_names_resolve_and_paths_win(tmp_path, monkeypatch):
 
 
 @pytest.mark.parametrize("name, difficulty, floor", [("seanav_base", "easy", 90.0), ("seanav_base", "hard", None),
-                                                     ("seanav_fan", "easy", 90.0), ("seanav_fan", "hard", None)])
+                                                     ("seanav_fan", "easy", 90.0), ("seanav_fan", "hard", None),
+                                                     ("seanav_detour", "hard", None)])
 def test_shipped_policy_success_rate_on_cpu(name, difficulty, floor):
     params, cfg, _ = load_policy(name)
     reference = json.loads((RESULTS / f"{name}.json").read_text())[difficulty]["SR"]

@@ -11,7 +11,8 @@ the weights it writes (``policy_weights.npz``).
 
 Inputs of ``act`` (robot frame: x forward, y left, z up):
   ray_distances_m: (n_rays,) raw ray distances in metres, evenly spaced over the bearings
-    policy.fov, right to left (seanav_base: 31 over -pi/2 .. pi/2; seanav_fan: 61 over -pi .. pi);
+    policy.fov, right to left (seanav_base: 31 over -pi/2 .. pi/2; seanav_fan, seanav_detour: 61 over
+    -pi .. pi);
   proprio: (12,) = gravity direction (3), previous command (3), linear velocity (3, m/s),
     angular velocity (3, rad/s);
   goal_xy_body: (2,) m, the goal relative to the robot.

@@ -136,8 +136,8 @@ def format_case_table(results: dict) -> str:
 def build_parser() -> ArgumentParser:
     p = ArgumentParser(prog="python -m seanav_jax.experiments.corridor", description=__doc__.split("\n\n")[0])
     p.add_argument("--policy", action="append", default=None, metavar="NAME=PATH",
-                   help="a policy to compare (repeatable; PATH 'shipped' is the default shipped policy, and seanav_base or "
-                        "seanav_fan name a shipped policy); default: "
+                   help="a policy to compare (repeatable; PATH 'shipped' is the default shipped policy, and seanav_base, "
+                        "seanav_fan or seanav_detour name a shipped policy); default: "
                         "SEA-Nav=shipped, ABS=runs/baseline_abs/policy.npz, l_reg=runs/ablate_l_reg/policy.npz, "
                         "l_smth=runs/ablate_l_smth/policy.npz")
     p.add_argument("--skip-missing", action="store_true",

@@ -24,15 +24,17 @@ SHIPPED_POLICY = Path(__file__).resolve().parent.parent / "policies" / "seanav_b
 # The best policy trained so far, with a 360° ray fan (train --preset fan); not the default,
 # because the committed results that name no policy were written with seanav_base.
 FAN_POLICY = SHIPPED_POLICY.with_name("seanav_fan.npz")
-SHIPPED_POLICIES = {p.stem: p for p in (SHIPPED_POLICY, FAN_POLICY)}
+# The highest hard SR trained so far (train --preset detour --seed 1), with more contacts than the fan's.
+DETOUR_POLICY = SHIPPED_POLICY.with_name("seanav_detour.npz")
+SHIPPED_POLICIES = {p.stem: p for p in (SHIPPED_POLICY, FAN_POLICY, DETOUR_POLICY)}
 # The help of every --policy flag that takes one policy file.
-POLICY_HELP = (f"policy .npz, or a shipped policy by name: {SHIPPED_POLICY.stem} (the default) or "
-               f"{FAN_POLICY.stem}")
+POLICY_HELP = (f"policy .npz, or a shipped policy by name: {SHIPPED_POLICY.stem} (the default), "
+               f"{FAN_POLICY.stem} or {DETOUR_POLICY.stem}")
 
 
 def policy_path(name_or_path) -> Path:
-    """The file of a shipped policy named by its stem (``seanav_base``, ``seanav_fan``), unless a
-    file of that name exists here; otherwise the path itself."""
+    """The file of a shipped policy named by its stem (``seanav_base``, ``seanav_fan``,
+    ``seanav_detour``), unless a file of that name exists here; otherwise the path itself."""
     key = str(name_or_path)
     return SHIPPED_POLICIES[key] if key in SHIPPED_POLICIES and not Path(key).exists() else Path(key)
 
