@@ -286,12 +286,15 @@ class SceneConfig:
     # takes one of arena_bank_trials trials in one of B arenas that the evaluation's own
     # generator (scenes.eval_arena) drew once, on the host, at the difficulties of
     # arena_bank_mix in turn, from seeds apart from the evaluation's (trial_seed(arena_bank_seed,
-    # i) against trial_seed(1000 + s, i)). The rooms above are then unused. Off (0): the paper
-    # trains in its own rooms; the bank tests whether the gap to the evaluation is the rooms'.
+    # i) against trial_seed(1000 + s, i)). Off (0): the paper trains in its own rooms; the bank
+    # tests whether the gap to the evaluation is the rooms'. arena_bank_share < 1 draws only that
+    # share of the episodes from the bank and the rest in the rooms above (with the curriculum,
+    # whose level then moves with every episode's outcome, the bank's too); 1: the bank alone.
     arena_bank: int = 0
     arena_bank_mix: str = "medium,hard"  # comma-separated difficulties
     arena_bank_trials: int = 8
     arena_bank_seed: int = 7_000_000
+    arena_bank_share: float = 1.0
 
     def __post_init__(self):
         for name in ("arena_bank", "arena_bank_trials"):
@@ -306,6 +309,9 @@ class SceneConfig:
                 or self.arena_bank_seed < 10_000:
             raise ValueError(f"arena_bank_seed={self.arena_bank_seed!r}; valid: a whole number >= 10000 "
                              "(the evaluation draws from 1000 + s)")
+        if not 0.0 < self.arena_bank_share <= 1.0:
+            raise ValueError(f"arena_bank_share={self.arena_bank_share!r}; valid: a share of the episodes in (0, 1] "
+                             "(1: the bank alone)")
         for name in ("box_side", "pillar_radius"):
             lo, hi = getattr(self, name)
             if not 0.0 < lo <= hi:

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from seanav_jax.config import PRESETS, EnvConfig, RandomizationConfig, SceneConfig, replace
-from seanav_jax.envs.arena_bank import arena_bank, draw_from_bank
+from seanav_jax.envs.arena_bank import arena_bank, bank_file, draw_from_bank
 from seanav_jax.envs.base import BaseNavEnv
 from seanav_jax.envs.scenes import ARENA_GAP, eval_arena, eval_suite, trial_seed
 
@@ -17,7 +17,9 @@ BANK = SceneConfig(arena_bank=3, arena_bank_mix="easy,hard", arena_bank_trials=2
 @pytest.mark.parametrize("change, word", [({"arena_bank": -1}, "arena_bank"), ({"arena_bank_trials": 0}, "trials"),
                                           ({"arena_bank_mix": "hard,tough"}, "arena_bank_mix"),
                                           ({"arena_bank_mix": ""}, "arena_bank_mix"),
-                                          ({"arena_bank_seed": 1001}, "evaluation draws")])
+                                          ({"arena_bank_seed": 1001}, "evaluation draws"),
+                                          ({"arena_bank_share": 0.0}, "arena_bank_share"),
+                                          ({"arena_bank_share": 1.5}, "arena_bank_share")])
 def test_bad_settings_are_refused(change, word):
     with pytest.raises(ValueError, match=word) as e:
         replace(SceneConfig(), **change)
@@ -80,6 +82,30 @@ def test_env_reset_and_spares_come_from_the_bank():
 def test_settings_that_need_training_rooms_are_refused(other):
     with pytest.raises(ValueError, match=other):
         BaseNavEnv(replace(EnvConfig(scene=BANK), **{other: True}))
+    shared = replace(EnvConfig(scene=replace(BANK, arena_bank_share=0.5)), **{other: True})
+    if other == "scene.curriculum":  # a share keeps the rooms, and with them the density rows
+        assert BaseNavEnv(shared).cfg.scene.curriculum
+    else:  # the bank's arenas still have no distance fields
+        with pytest.raises(ValueError, match=other):
+            BaseNavEnv(shared)
+
+
+def test_a_share_of_the_episodes_in_the_bank_and_the_rest_in_rooms():
+    scene_cfg = replace(BANK, arena_bank_share=0.25, curriculum=True)
+    env = BaseNavEnv(EnvConfig(scene=scene_cfg, randomization=QUIET))
+    bank = arena_bank(scene_cfg)
+    assert bank_file(scene_cfg) == bank_file(replace(scene_cfg, arena_bank_share=1.0))  # the share draws nothing
+
+    def from_bank(centers):
+        return np.array([any(np.array_equal(c, bank[0].obstacles.center[i]) for i in range(3)) for c in centers])
+
+    n = 256
+    states = jax.jit(jax.vmap(env.reset))(jax.random.split(jax.random.PRNGKey(3), n))
+    states = jax.jit(env.refresh_spares)(states, jax.random.PRNGKey(4))
+    for centers in (np.asarray(states.scene.obstacles.center), np.asarray(states.spare_scene.obstacles.center)):
+        share = from_bank(centers).mean()
+        assert 0.15 < share < 0.35, share  # 0.25 of 256: sd 0.027
+    assert int(states.level.max()) < scene_cfg.curriculum_start_rows  # the curriculum's start rows
 
 
 def test_legged_tier_refuses_it():

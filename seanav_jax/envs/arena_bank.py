@@ -6,12 +6,13 @@ With ``scene.arena_bank`` = B > 0, B arenas are drawn on the host by the generat
 in turn, each with ``scene.arena_bank_trials`` trials, from the seeds
 ``trial_seed(scene.arena_bank_seed, i)``: streams apart from the evaluation's
 ``trial_seed(1000 + s, i)``, so no evaluation arena is in the bank. Every training episode then
-takes a uniform arena and one of its trials (``draw_from_bank``, jittable). The bank lives in
-the compiled program as constants (B x 64 obstacles: small).
+takes a uniform arena and one of its trials (``draw_from_bank``, jittable), or, with
+``scene.arena_bank_share`` < 1, that share of them does and the rest are training rooms
+(``bank_or_room``). The bank lives in the compiled program as constants (B x 64 obstacles: small).
 
 Drawing 2048 arenas of 8 trials took 26 s on one CPU core. With the environment variable
 ``SEANAV_ARENA_BANK_DIR`` set, ``arena_bank`` first looks there for the bank of its scene
-config (``bank_file``: a name from a hash of the whole SceneConfig), and writes a bank it drew
+config (``bank_file``: a name from a hash of the SceneConfig's fields but the share), and writes a bank it drew
 there; ``python -m seanav_jax.experiments.draw_bank`` draws one ahead, so that a GPU piece
 can carry the folder instead of spending its minutes on the host.
 """
@@ -39,8 +40,10 @@ _BANK_FORMAT = 1  # part of the file name's hash: a change to the generator's ou
 
 def bank_file(scene_cfg: SceneConfig) -> str:
     """The cache file name of ``scene_cfg``'s bank: ``arena_bank_<B>_<16 hex>.npz``, the hex a
-    sha256 of the whole config (any field may change what eval_arena draws) and the format."""
-    text = json.dumps({"format": _BANK_FORMAT, "scene": dataclasses.asdict(scene_cfg)}, sort_keys=True)
+    sha256 of the config (any field may change what eval_arena draws, but not
+    ``arena_bank_share``, which only splits the episodes) and the format."""
+    fields = {k: v for k, v in dataclasses.asdict(scene_cfg).items() if k != "arena_bank_share"}
+    text = json.dumps({"format": _BANK_FORMAT, "scene": fields}, sort_keys=True)
     return f"arena_bank_{scene_cfg.arena_bank}_{hashlib.sha256(text.encode()).hexdigest()[:16]}.npz"
 
 
@@ -116,3 +119,11 @@ def draw_from_bank(bank: tuple[Scene, Trial], key: jax.Array) -> tuple[Scene, Tr
     j = jax.random.randint(k_trial, (), 0, n_trials)
     scene = jax.tree.map(lambda x: jnp.asarray(x)[i], scenes)
     return scene, Trial(jnp.asarray(trials.start)[i, j], jnp.asarray(trials.goal)[i, j])
+
+
+def bank_or_room(share: float, key: jax.Array, bank_draw: tuple[Scene, Trial],
+                 room_draw: tuple[Scene, Trial]) -> tuple[Scene, Trial]:
+    """The bank's draw with probability ``share``, else the training room's; both already
+    drawn, of the same shapes (``Trial.path`` None in both)."""
+    in_bank = jax.random.uniform(key) < share
+    return jax.tree.map(lambda b, r: jnp.where(in_bank, b, r), bank_draw, room_draw)

@@ -177,13 +177,15 @@ class BaseNavEnv:
         self._exp_circles = (jnp.asarray(exp_c), jnp.asarray(exp_r))
         self._same_centres = bool(np.array_equal(phys_c, exp_c))  # then one SDF serves both shapes
         if cfg.scene.arena_bank:
-            clash = [name for name, on in (("scene.curriculum", cfg.scene.curriculum),
+            alone = cfg.scene.arena_bank_share >= 1.0
+            clash = [name for name, on in (("scene.curriculum", cfg.scene.curriculum and alone),
                                            ("reward.guide_path", cfg.reward.guide_path),
                                            ("sensor.critic_path", cfg.sensor.critic_path)) if on]
             if clash:
-                raise ValueError(f"scene.arena_bank={cfg.scene.arena_bank} draws no training rooms, so it cannot "
-                                 f"take {', '.join(clash)} (density rows, distance fields); switch "
-                                 f"{'them' if len(clash) > 1 else 'it'} off")
+                raise ValueError(f"scene.arena_bank={cfg.scene.arena_bank} with arena_bank_share="
+                                 f"{cfg.scene.arena_bank_share:g} cannot take {', '.join(clash)}: the bank's arenas "
+                                 "have no distance fields, and the bank alone no density rows (a share < 1 "
+                                 f"keeps the curriculum's rooms); switch {'them' if len(clash) > 1 else 'it'} off")
         if cfg.reward.revisit > 0.0 and not cfg.sensor.visit_memory:
             raise ValueError(f"reward.revisit={cfg.reward.revisit} needs sensor.visit_memory=true (its breadcrumbs)")
         # crumbs younger than revisit_age s are left out of r_revisit's count
@@ -199,13 +201,16 @@ class BaseNavEnv:
 
         sc = self.cfg.scene
         k_room, k_rest, k_level = jax.random.split(key, 3)
-        if sc.arena_bank:
+        if sc.arena_bank and sc.arena_bank_share >= 1.0:
             return self.reset_to(k_rest, *arena_bank.draw_from_bank(self._bank, k_room))
         field = room_field(self.cfg)
-        if not sc.curriculum:
-            return self.reset_to(k_rest, *training_room(k_room, sc, **field))
-        level = curriculum.initial_level(k_level, sc.curriculum_start_rows, sc.grid[0])
-        return self.reset_to(k_rest, *training_room(k_room, sc, row=level, **field))._replace(level=level)
+        level = curriculum.initial_level(k_level, sc.curriculum_start_rows, sc.grid[0]) if sc.curriculum else None
+        room = training_room(k_room, sc, **field) if level is None else training_room(k_room, sc, row=level, **field)
+        if sc.arena_bank:
+            k_bank, k_pick = jax.random.split(jax.random.fold_in(k_room, 1))
+            room = arena_bank.bank_or_room(sc.arena_bank_share, k_pick, arena_bank.draw_from_bank(self._bank, k_bank), room)
+        state = self.reset_to(k_rest, *room)
+        return state if level is None else state._replace(level=level)
 
     def reset_to(self, key: jax.Array, scene: Scene, trial: Trial) -> EnvState:
         """A new episode in ``scene`` starting at trial.start = (x, y, yaw), goal trial.goal."""
@@ -254,13 +259,19 @@ class BaseNavEnv:
         _, idx = lax.top_k(priority, m)
         sc = self.cfg.scene
         field = room_field(self.cfg)
-        if sc.arena_bank:
-            scenes, trials = jax.vmap(lambda k: arena_bank.draw_from_bank(self._bank, k))(jax.random.split(k_rooms, m))
+        keys = jax.random.split(k_rooms, m)
+        if sc.arena_bank and sc.arena_bank_share >= 1.0:
+            scenes, trials = jax.vmap(lambda k: arena_bank.draw_from_bank(self._bank, k))(keys)
         elif sc.curriculum:
-            scenes, trials = jax.vmap(lambda k, r: training_room(k, sc, row=r, **field))(
-                jax.random.split(k_rooms, m), states.level[idx])
+            scenes, trials = jax.vmap(lambda k, r: training_room(k, sc, row=r, **field))(keys, states.level[idx])
         else:
-            scenes, trials = jax.vmap(lambda k: training_room(k, sc, **field))(jax.random.split(k_rooms, m))
+            scenes, trials = jax.vmap(lambda k: training_room(k, sc, **field))(keys)
+        if sc.arena_bank and sc.arena_bank_share < 1.0:
+            def mix(k, room):
+                k_bank, k_pick = jax.random.split(jax.random.fold_in(k, 1))
+                return arena_bank.bank_or_room(sc.arena_bank_share, k_pick, arena_bank.draw_from_bank(self._bank, k_bank),
+                                               room)
+            scenes, trials = jax.vmap(mix)(keys, (scenes, trials))
         put = lambda old, new: old.at[idx].set(new)  # noqa: E731
         return states._replace(spare_scene=jax.tree.map(put, states.spare_scene, scenes),
                                spare_trial=jax.tree.map(put, states.spare_trial, trials),

@@ -27,8 +27,8 @@ from seanav_jax.envs.base import BaseNavEnv
 from seanav_jax.envs.legged_nav import WalkerError, make_env, walker_provenance, with_tier
 from seanav_jax.envs.scenes import ARENA_GAP
 from seanav_jax.envs.types import Scene, Trial
-from seanav_jax.experiments.cli import (ArgumentParser, add_first_seed_flag, add_policy_seed_flag, fail, first_seed_error,
-                                       load_policy_seeds_or_fail, parse_list)
+from seanav_jax.experiments.cli import (ArgumentParser, add_first_seed_flag, add_policy_seed_flag, fail,
+                                       first_seed_error, load_policy_seeds_or_fail, parse_list)
 from seanav_jax.io.policy import POLICY_HELP, SHIPPED_POLICY
 from seanav_jax.io.provenance import provenance
 from seanav_jax.ppo.networks import policy_log_std, policy_mean

@@ -51,8 +51,8 @@ import numpy as np
 
 from seanav_jax.envs.scenes import ARENA_GAP
 from seanav_jax.envs.types import Obstacles
-from seanav_jax.experiments.cli import (ArgumentParser, add_first_seed_flag, add_policy_seed_flag, fail, first_seed_error,
-                                       load_policy_seeds_or_fail, parse_list)
+from seanav_jax.experiments.cli import (ArgumentParser, add_first_seed_flag, add_policy_seed_flag, fail,
+                                       first_seed_error, load_policy_seeds_or_fail, parse_list)
 from seanav_jax.io.policy import POLICY_HELP, SHIPPED_POLICY
 from seanav_jax.io.provenance import provenance
 
@@ -382,7 +382,8 @@ def main(argv=None) -> int:
     except ValueError as e:
         fail(str(e), PROG)
     report["provenance"] = {**provenance(time.time() - t0, policy=args.policy, policy_seed=args.policy_seed),
-                            "seed": args.seed, "first_seed": args.first_seed, "freeze_s": args.freeze_s, "near_m": args.near,
+                            "seed": args.seed, "first_seed": args.first_seed, "freeze_s": args.freeze_s,
+                            "near_m": args.near,
                             "action_noise": args.action_noise, "arena_gap_m": args.arena_gap, "traps": args.traps,
                             "randomization": args.randomization}
     print(format_report(report))

@@ -21,8 +21,8 @@ from seanav_jax.envs.types import Observation
 from seanav_jax.io.checkpoint import atomic_write_bytes
 
 SHIPPED_POLICY = Path(__file__).resolve().parent.parent / "policies" / "seanav_base.npz"
-# The best policy trained so far, with a 360° ray fan (train --preset fan); not the default,
-# because the committed results that name no policy were written with seanav_base.
+# A 360° ray fan (train --preset fan): the fewest contacts of the fan-family policies; not the
+# default, because the committed results that name no policy were written with seanav_base.
 FAN_POLICY = SHIPPED_POLICY.with_name("seanav_fan.npz")
 # The highest hard SR trained so far (train --preset detour --seed 1), with more contacts than the fan's.
 DETOUR_POLICY = SHIPPED_POLICY.with_name("seanav_detour.npz")
