@@ -12,9 +12,9 @@ takes a uniform arena and one of its trials (``draw_from_bank``, jittable), or, 
 
 Drawing 2048 arenas of 8 trials took 26 s on one CPU core. With the environment variable
 ``SEANAV_ARENA_BANK_DIR`` set, ``arena_bank`` first looks there for the bank of its scene
-config (``bank_file``: a name from a hash of the SceneConfig's fields but the share), and writes a bank it drew
-there; ``python -m seanav_jax.experiments.draw_bank`` draws one ahead, so that a GPU piece
-can carry the folder instead of spending its minutes on the host.
+config (``bank_file``: a name from a hash of the SceneConfig's fields but the share), and
+writes a bank it drew there; ``python -m seanav_jax.experiments.draw_bank`` draws one ahead, so
+that a GPU piece can carry the folder instead of spending its minutes on the host.
 """
 from __future__ import annotations
 
@@ -121,9 +121,10 @@ def draw_from_bank(bank: tuple[Scene, Trial], key: jax.Array) -> tuple[Scene, Tr
     return scene, Trial(jnp.asarray(trials.start)[i, j], jnp.asarray(trials.goal)[i, j])
 
 
-def bank_or_room(share: float, key: jax.Array, bank_draw: tuple[Scene, Trial],
-                 room_draw: tuple[Scene, Trial]) -> tuple[Scene, Trial]:
-    """The bank's draw with probability ``share``, else the training room's; both already
-    drawn, of the same shapes (``Trial.path`` None in both)."""
-    in_bank = jax.random.uniform(key) < share
-    return jax.tree.map(lambda b, r: jnp.where(in_bank, b, r), bank_draw, room_draw)
+def bank_or_room(bank: tuple[Scene, Trial], share: float, key: jax.Array,
+                 room: tuple[Scene, Trial]) -> tuple[Scene, Trial]:
+    """With probability ``share`` a draw of ``bank`` (``draw_from_bank``), else ``room``, the
+    training room drawn from the same ``key``; both of the same shapes (``Trial.path`` None)."""
+    k_bank, k_pick = jax.random.split(jax.random.fold_in(key, 1))
+    in_bank = jax.random.uniform(k_pick) < share
+    return jax.tree.map(lambda b, r: jnp.where(in_bank, b, r), draw_from_bank(bank, k_bank), room)

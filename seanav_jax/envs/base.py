@@ -205,10 +205,9 @@ class BaseNavEnv:
             return self.reset_to(k_rest, *arena_bank.draw_from_bank(self._bank, k_room))
         field = room_field(self.cfg)
         level = curriculum.initial_level(k_level, sc.curriculum_start_rows, sc.grid[0]) if sc.curriculum else None
-        room = training_room(k_room, sc, **field) if level is None else training_room(k_room, sc, row=level, **field)
+        room = training_room(k_room, sc, row=level, **field)
         if sc.arena_bank:
-            k_bank, k_pick = jax.random.split(jax.random.fold_in(k_room, 1))
-            room = arena_bank.bank_or_room(sc.arena_bank_share, k_pick, arena_bank.draw_from_bank(self._bank, k_bank), room)
+            room = arena_bank.bank_or_room(self._bank, sc.arena_bank_share, k_room, room)
         state = self.reset_to(k_rest, *room)
         return state if level is None else state._replace(level=level)
 
@@ -267,11 +266,8 @@ class BaseNavEnv:
         else:
             scenes, trials = jax.vmap(lambda k: training_room(k, sc, **field))(keys)
         if sc.arena_bank and sc.arena_bank_share < 1.0:
-            def mix(k, room):
-                k_bank, k_pick = jax.random.split(jax.random.fold_in(k, 1))
-                return arena_bank.bank_or_room(sc.arena_bank_share, k_pick, arena_bank.draw_from_bank(self._bank, k_bank),
-                                               room)
-            scenes, trials = jax.vmap(mix)(keys, (scenes, trials))
+            scenes, trials = jax.vmap(lambda k, room: arena_bank.bank_or_room(self._bank, sc.arena_bank_share, k, room))(
+                keys, (scenes, trials))
         put = lambda old, new: old.at[idx].set(new)  # noqa: E731
         return states._replace(spare_scene=jax.tree.map(put, states.spare_scene, scenes),
                                spare_trial=jax.tree.map(put, states.spare_trial, trials),

@@ -3,7 +3,7 @@
     python -m seanav_jax.experiments.draw_bank --dir .arena_bank --preset fan \\
         --set env.scene.curriculum=false --set env.scene.arena_bank=2048
 
-takes the same config arguments as ``train`` (the bank depends on the whole scene config) and
+takes the same config arguments as ``train`` (the bank depends on the scene config) and
 writes ``DIR/arena_bank_<B>_<hash>.npz``. A training run started with
 ``SEANAV_ARENA_BANK_DIR=DIR`` and the same arguments reads it instead of drawing the bank
 (2048 arenas took 26 s on one CPU core), so a GPU piece can carry the folder.
