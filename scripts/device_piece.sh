@@ -1,12 +1,13 @@
 #!/bin/bash
 # One piece of GPU training for the device machine, whose command is cut at its limit.
 #
-#   OUT=DIR LIM=SECONDS [RESUME=1] [NOCKPT=1] [WHEELS=.whl] [PART_BYTES=15728640] \
+#   OUT=DIR LIM=SECONDS [RESUME=1] [NOCKPT=1] [WHEELS=DIR] [PART_BYTES=15728640] \
 #       bash scripts/device_piece.sh NAME RUN_DIR [train arguments ...]
 #
-# Installs the wheels in $WHEELS (if any) into /tmp/site, writes the card's name to
-# $OUT/NAME_gpu.txt, and runs `python -m seanav_jax.experiments.train --run-dir RUN_DIR ...`
-# (`--resume RUN_DIR ...` with RESUME=1) in the background under `timeout LIM-setup-25` s, its
+# Installs the wheels in $WHEELS (default: .whl_device if it holds any, else .whl; see
+# scripts/device_wheels.sh) into /tmp/site, writes the card's name to $OUT/NAME_gpu.txt, and
+# runs `python -m seanav_jax.experiments.train --run-dir RUN_DIR ...` (`--resume RUN_DIR ...`
+# with RESUME=1) in the background under `timeout LIM-setup-25` s, its
 # output in $OUT/NAME.log. Every 20 s and at the end it packs RUN_DIR without checkpoints into
 # $OUT/NAME.tgz, so a call cut at the device's limit still brings back what it had; the log's
 # last line reads "rc CODE after SECONDS s". The device returns files up to 16 MiB, so a pack
@@ -28,7 +29,10 @@ PART_BYTES=${PART_BYTES:-15728640}
 [[ "$PART_BYTES" =~ ^[0-9]+$ ]] && [ "$PART_BYTES" -ge 1024 ] \
   || die "PART_BYTES must be whole bytes >= 1024; got '$PART_BYTES'"
 
-WHEELS=${WHEELS:-.whl}
+# .whl_device (scripts/device_wheels.sh) when it holds wheels, else .whl.
+if [ -z "${WHEELS:-}" ]; then
+  if compgen -G ".whl_device/*.whl" > /dev/null; then WHEELS=.whl_device; else WHEELS=.whl; fi
+fi
 if compgen -G "$WHEELS/*.whl" > /dev/null; then
   python -m pip install -q --no-index --no-deps --target /tmp/site "$WHEELS"/*.whl > "$OUT/${NAME}_pip.log" 2>&1
   export PYTHONPATH=/tmp/site:$PWD${PYTHONPATH:+:$PYTHONPATH}

@@ -368,6 +368,13 @@ class EnvConfig:
     # refresh_spares); used spares go first. 1 redraws all. A 48-step rollout ends a few
     # per cent of the episodes, so 1/4 leaves nearly every new episode a new room.
     spare_refresh_fraction: float = 0.25
+    # OPEN (§3.2 runs the low-level controller at 50 Hz and refreshes rays and goal at 10 Hz, but
+    # does not say how often the policy decides): control steps per policy decision, the command
+    # held in between. 1 (every shipped policy) decides every dt. With k > 1 the learner's
+    # transitions are k dt long (ppo/action_hold.py): gamma and gae_lambda then discount per
+    # decision, so gamma 0.99 spans k x 2 s, and a 48-step rollout k x 0.96 s; evaluation and the
+    # exported Controller hold the command too. Base tier only.
+    policy_period: int = 1
     body: BodyConfig = field(default_factory=BodyConfig)
     servo: ServoConfig = field(default_factory=ServoConfig)
     sensor: SensorConfig = field(default_factory=SensorConfig)
@@ -384,6 +391,11 @@ class EnvConfig:
             raise ValueError(f"termination={self.termination!r}; valid: {', '.join(TERMINATIONS)}")
         if not 0.0 < self.spare_refresh_fraction <= 1.0:
             raise ValueError(f"spare_refresh_fraction={self.spare_refresh_fraction!r}; valid: (0, 1]")
+        k = self.policy_period
+        if isinstance(k, bool) or not isinstance(k, int) or k < 1:
+            raise ValueError(f"policy_period={k!r}; valid: a whole number of control steps >= 1")
+        if k > 1 and self.tier != "base":
+            raise ValueError(f"policy_period={k} with tier={self.tier!r}; valid: policy_period > 1 on the base tier only")
 
 
 @dataclass(frozen=True)

@@ -8,7 +8,7 @@ import jax.numpy as jnp
 
 from seanav_jax.envs.base import BaseNavEnv
 from seanav_jax.envs.types import Scene, empty_obstacles
-from seanav_jax.ppo.networks import policy_mean
+from seanav_jax.experiments.evaluate import initial_outcome, trial_step
 
 
 def open_room():
@@ -42,12 +42,13 @@ def _compiled(env_cfg):
     def roll(params, key, scene, trial):
         s0 = env.reset_to(key, scene, trial)
 
-        def body(s, _):
-            action = policy_mean(params, s.obs)
-            s2, _ = env.physics_step(s, action)
-            return s2, (s2.data.qpos, s2.obs, s2.prev_action, action)
+        def body(carry, t):  # the evaluator's own step: the mean, held over env.policy_period steps
+            s, outcome = carry
+            s2, outcome, tr = trial_step(env, params, s, outcome, t)
+            return (s2, outcome), (s2.data.qpos, s2.obs, s2.prev_action, tr.action)
 
-        _, (qpos, obs, command, action) = jax.lax.scan(body, s0, None, length=STEPS)
+        carry0 = (s0, initial_outcome(STEPS * env_cfg.dt))
+        _, (qpos, obs, command, action) = jax.lax.scan(body, carry0, jnp.arange(STEPS))
         cat = lambda a, b: jnp.concatenate([a[None], b])
         return {"qpos": cat(s0.data.qpos, qpos), "obs": jax.tree.map(cat, s0.obs, obs),
                 "command": command, "action": action}
@@ -57,6 +58,6 @@ def _compiled(env_cfg):
 
 def env_rollout(env_cfg, params, key, scene, trial) -> dict:
     """STEPS steps of ``BaseNavEnv(env_cfg)`` from ``reset_to(key, scene, trial)`` under the
-    mean of ``params`` (one seed). Returns numpy: qpos (STEPS + 1, 3) and obs (leaves
+    mean of ``params`` (one seed), by ``evaluate.trial_step``. Returns numpy: qpos (STEPS + 1, 3) and obs (leaves
     (STEPS + 1, ...)) from the reset on, command (saturated) and action (STEPS, 3)."""
     return jax.device_get(_compiled(env_cfg)(params, key, scene, trial))

@@ -100,3 +100,34 @@ def test_piece_usage_errors(tmp_path, args, env, needle):
     assert proc.returncode == 2
     assert len(proc.stderr.strip().splitlines()) == 1 and needle in proc.stderr, proc.stderr
     assert list(out.iterdir()) == [] and not (tmp_path / "runs").exists()
+
+
+WHEELS_SCRIPT = ROOT / "scripts" / "device_wheels.sh"
+
+
+def test_device_wheels_leaves_out_rendering_and_mesh_only_wheels(tmp_path):
+    """The training subset: every wheel but glfw, pyopengl, networkx and shapely, hard-linked
+    (same inode, no second copy on disk); a second run replaces the subset instead of adding."""
+    src = tmp_path / ".whl"
+    src.mkdir()
+    keep = ["mujoco-3.17.0-cp312-cp312-manylinux_2_28_x86_64.whl", "brax-0.14.2-py3-none-any.whl",
+            "trimesh-5.2.5-py3-none-any.whl"]
+    drop = ["glfw-2.11.1-py2.py3-none-manylinux_2_28_x86_64.whl", "PyOpenGL-4.0.0-py3-none-any.whl",
+            "networkx-3.7-py3-none-any.whl", "shapely-2.2.0-cp312-cp312-manylinux_2_28_x86_64.whl"]
+    for name in keep + drop:
+        (src / name).write_bytes(name.encode())
+    dst = tmp_path / ".whl_device"
+    dst.mkdir()
+    (dst / "stale-1.0-py3-none-any.whl").write_bytes(b"old")
+    proc = subprocess.run(["bash", str(WHEELS_SCRIPT)], cwd=tmp_path, capture_output=True, text=True)
+    assert proc.returncode == 0, proc.stderr
+    assert sorted(p.name for p in dst.iterdir()) == sorted(keep)
+    assert all((dst / n).stat().st_ino == (src / n).stat().st_ino for n in keep)
+    assert proc.stdout.startswith("3 wheels in .whl_device"), proc.stdout
+
+
+def test_device_wheels_without_wheels_is_a_one_line_error(tmp_path):
+    proc = subprocess.run(["bash", str(WHEELS_SCRIPT), "missing"], cwd=tmp_path, capture_output=True, text=True)
+    assert proc.returncode == 2
+    assert proc.stderr.count("\n") == 1 and "no wheels in 'missing'" in proc.stderr, proc.stderr
+    assert not (tmp_path / ".whl_device").exists()

@@ -102,7 +102,11 @@ VISITS_CFG = replace(CFG, **{"env.sensor.visit_memory": True, "env.sensor.visit_
                              "env.sensor.visit_here": 0.05, "env.sensor.visit_period": 10})
 
 
-@pytest.mark.parametrize("cfg", [CFG, MEMORY_CFG, VISITS_CFG], ids=["plain", "progress_memory", "visit_memory"])
+HOLD_CFG = replace(CFG, **{"env.policy_period": 5})
+
+
+@pytest.mark.parametrize("cfg", [CFG, MEMORY_CFG, VISITS_CFG, HOLD_CFG],
+                         ids=["plain", "progress_memory", "visit_memory", "policy_period_5"])
 def test_controller_keeps_the_envs_histories(tmp_path, cfg):
     p = init_policy(jax.random.PRNGKey(1), example_observation(cfg), cfg.ppo.network)
     p["actor"]["mlp"][-1]["w"] = p["actor"]["mlp"][-1]["w"] * 150.0  # O(1) commands, some saturated
@@ -140,6 +144,10 @@ def test_controller_keeps_the_envs_histories(tmp_path, cfg):
         np.testing.assert_allclose(g, obs.goal[t], atol=TOL, err_msg=f"goal, step {t}")
         if t < STEPS:
             np.testing.assert_allclose(command, ref["command"][t], atol=TOL, err_msg=f"command, step {t}")
+    k = cfg.env.policy_period
+    assert ctrl.policy.policy_period == k
+    blocks = ref["command"][: STEPS // 5 * 5].reshape(-1, 5, 3)  # the evaluator's commands in 5-step blocks
+    assert np.array_equal(blocks, np.broadcast_to(blocks[:, :1], blocks.shape)) == (k == 5)
     # the histories did wrap: ray frames changed at the 10 Hz refreshes only
     assert not np.allclose(obs.rays[0], obs.rays[-1])
     assert np.array_equal(obs.rays[6], obs.rays[9]) and not np.array_equal(obs.rays[9], obs.rays[10])

@@ -28,7 +28,9 @@ It returns the command (cx m/s, cy m/s, cyaw rad/s), saturated to the robot's ra
 Timing as in training: proprio frames enter a history every call (50 Hz); ray frames and
 the goal are taken every ``ray_period``-th call (10 Hz), starting with the first call after
 ``reset``, and held in between; the first call fills every history slot with its frame.
-Rays are clipped to [ray_min, ray_max] m and log-scaled.
+Rays are clipped to [ray_min, ray_max] m and log-scaled. A policy trained to decide every
+``policy.policy_period`` control steps (1 for the shipped ones) computes its command on the
+first call and every policy_period-th after it, and returns the same command in between.
 """
 import numpy as np
 
@@ -112,6 +114,8 @@ class Policy:
             self.visit_radius, self.visit_here = scalar("sensor/visit_radius"), scalar("sensor/visit_here")
             self.visit_period, self.visit_slots = scalar("sensor/visit_period", int), scalar("sensor/visit_slots", int)
         self.dt = scalar("control/dt")
+        # control steps per decision; files exported before env.policy_period existed decide every step
+        self.policy_period = scalar("control/policy_period", int) if "control/policy_period" in arrays else 1
         self.command_low = np.asarray(arrays["command/low"], np.float32)
         self.command_high = np.asarray(arrays["command/high"], np.float32)
 
@@ -249,6 +253,8 @@ class Controller:
             if p.visit_memory:
                 self._update_visits(np.asarray(pose, np.float32))
         self.calls += 1
+        if (self.calls - 1) % p.policy_period:  # between decisions the last command is held
+            return self.last_command.copy()
         mean = p.mean(self.rays.ordered(), self.proprio.ordered(), self.goal,
                       memory=self.memory if p.progress_memory else None,
                       visits=self.visits if p.visit_memory else None)

@@ -233,7 +233,7 @@ def evaluate_points(run_dir: Path, cfg: TrainConfig, state: dict | None, trials:
     result = {
         "run_dir": str(run_dir), "preset": (state or {}).get("preset"), "seeds": cfg.seeds, "trials": trials,
         "horizon_s": horizon_s, "percents": list(PERCENTS),
-        "budget": {**budget, "updates": n_updates, "env_steps_per_seed": n_updates * cfg.ppo.num_envs * cfg.ppo.unroll,
+        "budget": {**budget, "updates": n_updates, "env_steps_per_seed": n_updates * cfg.ppo.num_envs * cfg.ppo.unroll * cfg.env.policy_period,
                    "chunk_updates": cfg.chunk_updates},
         "train_wall_s": round(sum(s["end"] - s["start"] for s in sessions), 1) if sessions else None,
         "sessions": [{k: s[k] for k in ("start", "end", "device", "stopped") if k in s} for s in sessions],

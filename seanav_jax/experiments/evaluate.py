@@ -80,8 +80,10 @@ def evaluation_action(params, state, t, action_noise: float = 0.0) -> jax.Array:
 
 def trial_step(env: BaseNavEnv, params, state, outcome: TrialOutcome, t, action_noise: float = 0.0, act=None):
     """Control step ``t`` (0-based) of one trial (unbatched) under ``evaluation_action``
-    (the policy mean unless ``action_noise`` > 0), or under ``act(params, state, t) -> (3,)``
-    command when given (a controller that is not a policy, ``experiments/oracle.py``).
+    (the policy mean unless ``action_noise`` > 0; with ``env.policy_period`` k > 1 taken at the
+    steps t = 0, k, 2k, ... and held, as the last executed command, in between), or under
+    ``act(params, state, t) -> (3,)`` command when given (a controller that is not a policy,
+    ``experiments/oracle.py``).
 
     Returns (next state, outcome, Transition). The outcome stops changing once the trial
     succeeded or (legged tier) fell; a fall on the step that reaches the goal is a fall. The
@@ -89,7 +91,12 @@ def trial_step(env: BaseNavEnv, params, state, outcome: TrialOutcome, t, action_
     """
     cfg = env.cfg
     active = ~outcome.success & ~outcome.fell
-    command = evaluation_action(params, state, t, action_noise) if act is None else act(params, state, t)
+    if act is None:
+        command = evaluation_action(params, state, t, action_noise)
+        if cfg.policy_period > 1:  # the policy decides every policy_period steps and the command is held
+            command = jnp.where(t % cfg.policy_period == 0, command, state.prev_action)
+    else:
+        command = act(params, state, t)
     s2, tr = env.physics_step(state, command)
     step_len = jnp.linalg.norm(s2.data.qpos[:2] - state.data.qpos[:2])
     fell = active & (tr.metrics["fell"] > 0) if "fell" in tr.metrics else jnp.zeros_like(active)

@@ -66,7 +66,8 @@ def deployment_arrays(params, cfg: TrainConfig, seed: int = 0) -> dict[str, np.n
         "sensor/visit_memory": np.array(s.visit_memory), "sensor/visit_sectors": np.array(s.visit_sectors),
         "sensor/visit_radius": np.array(s.visit_radius), "sensor/visit_here": np.array(s.visit_here),
         "sensor/visit_period": np.array(s.visit_period), "sensor/visit_slots": np.array(s.visit_slots),
-        "control/dt": np.array(cfg.env.dt), "command/low": low, "command/high": high,
+        "control/dt": np.array(cfg.env.dt), "control/policy_period": np.array(cfg.env.policy_period),
+        "command/low": low, "command/high": high,
     })
     return out
 

@@ -18,7 +18,8 @@ One update: ``lax.scan`` over ``ppo.unroll`` steps of ``ppo.num_envs`` vmapped e
 actor and the env run in the scan; values of s and s' are computed after it, batched), GAE,
 ``ppo.epochs`` epochs of ``ppo.num_minibatches`` shuffled minibatches, each a hand-written
 Adam step on the global-norm-clipped gradient with a linearly decaying or KL-adaptive
-learning rate (``ppo.lr_schedule``).
+learning rate (``ppo.lr_schedule``). With ``env.policy_period`` k > 1 each of the unroll steps
+is one decision held for k control steps (``ppo/action_hold.py``); env steps count control steps.
 
 Env interface: ``reset(key) -> state`` with ``state.obs`` an Observation, ``step(state, action)
 -> (state, Transition)`` with its own auto-reset, ``action_size``. Optional hook: an env with
@@ -36,7 +37,7 @@ run equals the single-device run with the same ``num_envs`` to float rounding
 per-device update, valid only inside that shard_map. With one device the program is the one
 it always was.
 
-Run length: ``num_updates = ceil(max(1, total_steps // (num_envs * unroll)) / chunk_updates)
+Run length: ``num_updates = ceil(max(1, total_steps // (num_envs * unroll * policy_period)) / chunk_updates)
 * chunk_updates``, i.e. rounded up to whole chunks so that the host loop never compiles a
 second chunk shape and ``train(key)`` runs exactly the updates the host loop runs. The
 learning-rate schedule spans ``num_updates``.
@@ -73,12 +74,11 @@ from seanav_jax.config import TrainConfig
 from seanav_jax.envs import path_follower
 from seanav_jax.envs.types import Observation
 from seanav_jax.ppo import networks, sharding
+from seanav_jax.ppo.action_hold import COUNT_PREFIX, EPISODE_PREFIX, held_step
 from seanav_jax.ppo.adam import AdamState, adam_init, adam_update, clip_by_global_norm, kl_adaptive_lr, linear_schedule
 from seanav_jax.ppo.gae import gae
 from seanav_jax.ppo.losses import PPOBatch, ppo_loss
 
-EPISODE_PREFIX = "episode_"
-COUNT_PREFIX = "n_"
 NONFINITE = ("nothing", "loss", "gradient", "parameters")  # ppo/nonfinite codes
 
 
@@ -124,7 +124,7 @@ class Trainer(NamedTuple):
     train_chunk: Callable
     train: Callable
     num_updates: int  # updates of a whole run (whole chunks)
-    steps_per_update: int  # env steps per update and seed = num_envs * unroll
+    steps_per_update: int  # env (control) steps per update and seed = num_envs * unroll * env.policy_period
     chunk_updates: int
     devices: int = 1  # devices the envs are split over (ppo/sharding.py)
     # devices > 1: a host or device TrainState -> the same, sharded as train_chunk wants it
@@ -132,8 +132,9 @@ class Trainer(NamedTuple):
 
 
 def num_updates_of(cfg: TrainConfig) -> int:
-    """Updates of a run: total_steps // (num_envs * unroll), at least 1, rounded up to whole chunks."""
-    raw = max(1, cfg.total_steps // (cfg.ppo.num_envs * cfg.ppo.unroll))
+    """Updates of a run: total_steps // (num_envs * unroll * env.policy_period) (control steps per
+    update), at least 1, rounded up to whole chunks."""
+    raw = max(1, cfg.total_steps // (cfg.ppo.num_envs * cfg.ppo.unroll * cfg.env.policy_period))
     chunk = max(1, cfg.chunk_updates)
     return math.ceil(raw / chunk) * chunk
 
@@ -209,7 +210,8 @@ def make_train(cfg: TrainConfig, env, *, max_traces: int | None = None) -> Train
                          "train it with devices = 1")
     num_updates = num_updates_of(cfg)
     v_reset = jax.vmap(env.reset)
-    v_step = jax.vmap(env.step)
+    period = cfg.env.policy_period
+    v_step = jax.vmap(held_step(env.step, period))
     v_teacher = None
     if ppo.teacher_coef:
         servo = cfg.env.servo
@@ -340,7 +342,7 @@ def make_train(cfg: TrainConfig, env, *, max_traces: int | None = None) -> Train
         metrics["ppo/nonfinite"] = stats["nonfinite"].astype(jnp.float32)
         new = TrainState(
             params=params, opt_state=opt_state, env_state=env_state, key=key,
-            update_step=ts.update_step + 1, env_steps=ts.env_steps + batch_size,
+            update_step=ts.update_step + 1, env_steps=ts.env_steps + batch_size * period,
             lr=jnp.asarray(lr, jnp.float32),
         )
         return new, metrics
@@ -353,7 +355,7 @@ def make_train(cfg: TrainConfig, env, *, max_traces: int | None = None) -> Train
 
     if max_traces is not None:
         chunk = chex.assert_max_traces(chunk, n=max_traces)
-    sizes = dict(num_updates=num_updates, steps_per_update=batch_size, chunk_updates=max(1, cfg.chunk_updates))
+    sizes = dict(num_updates=num_updates, steps_per_update=batch_size * period, chunk_updates=max(1, cfg.chunk_updates))
 
     if axis is None:
         def train(key):
