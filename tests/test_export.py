@@ -3,6 +3,7 @@ against the env's over a rollout, with and without the progress memory), ONNX eq
 and the command line refuses bad input."""
 import ast
 import importlib.util
+import json
 import subprocess
 import sys
 
@@ -146,6 +147,7 @@ def test_controller_keeps_the_envs_histories(tmp_path, cfg):
             np.testing.assert_allclose(command, ref["command"][t], atol=TOL, err_msg=f"command, step {t}")
     k = cfg.env.policy_period
     assert ctrl.policy.policy_period == k
+    assert json.loads((tmp_path / "export.json").read_text())["decide_every_control_steps"] == k
     blocks = ref["command"][: STEPS // 5 * 5].reshape(-1, 5, 3)  # the evaluator's commands in 5-step blocks
     assert np.array_equal(blocks, np.broadcast_to(blocks[:, :1], blocks.shape)) == (k == 5)
     # the histories did wrap: ray frames changed at the 10 Hz refreshes only

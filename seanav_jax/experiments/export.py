@@ -107,6 +107,8 @@ def export_policy(params, cfg: TrainConfig, out_dir, seed: int = 0, with_onnx: b
     info = {"format": numpy_policy.FORMAT, "files": sorted(files) + [MANIFEST], "policy_seed": seed,
             "inputs": {"ray_distances_m": [cfg.env.sensor.n_rays], "proprio": [12], "goal_xy_body": [2]},
             "output": "command (cx m/s, cy m/s, cyaw rad/s), saturated",
+            # the Controller holds the command between decisions; an ONNX caller must hold it too
+            "control_dt_s": cfg.env.dt, "decide_every_control_steps": cfg.env.policy_period,
             "onnx_inputs": {"rays": ["N", cfg.env.sensor.ray_history, cfg.env.sensor.n_rays],
                             "proprio": ["N", cfg.env.sensor.proprio_history, 12], "goal": ["N", 2]},
             **(manifest or {})}
