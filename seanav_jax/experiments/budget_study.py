@@ -201,7 +201,7 @@ def evaluate_points(run_dir: Path, cfg: TrainConfig, state: dict | None, trials:
     from seanav_jax.experiments.train import WALL_FILE
     from seanav_jax.io.checkpoint import checkpoint_path, load_checkpoint
     from seanav_jax.io.metrics import read_metrics
-    from seanav_jax.ppo.train import num_updates_of
+    from seanav_jax.ppo.train import num_updates_of, policy_period_of
 
     t0 = time.time()
     rows = [r for r in read_metrics(run_dir) if int(r["seed"]) == 0]
@@ -233,7 +233,7 @@ def evaluate_points(run_dir: Path, cfg: TrainConfig, state: dict | None, trials:
     result = {
         "run_dir": str(run_dir), "preset": (state or {}).get("preset"), "seeds": cfg.seeds, "trials": trials,
         "horizon_s": horizon_s, "percents": list(PERCENTS),
-        "budget": {**budget, "updates": n_updates, "env_steps_per_seed": n_updates * cfg.ppo.num_envs * cfg.ppo.unroll * cfg.env.policy_period,
+        "budget": {**budget, "updates": n_updates, "env_steps_per_seed": n_updates * cfg.ppo.num_envs * cfg.ppo.unroll * policy_period_of(cfg),
                    "chunk_updates": cfg.chunk_updates},
         "train_wall_s": round(sum(s["end"] - s["start"] for s in sessions), 1) if sessions else None,
         "sessions": [{k: s[k] for k in ("start", "end", "device", "stopped") if k in s} for s in sessions],

@@ -131,10 +131,16 @@ class Trainer(NamedTuple):
     place_state: Callable | None = None
 
 
+def policy_period_of(cfg) -> int:
+    """Control steps per policy decision of ``cfg.env`` (``env.policy_period``); 1 for env configs
+    without the field (the locomotion tier's ``LocoEnvConfig``)."""
+    return getattr(cfg.env, "policy_period", 1)
+
+
 def num_updates_of(cfg: TrainConfig) -> int:
     """Updates of a run: total_steps // (num_envs * unroll * env.policy_period) (control steps per
     update), at least 1, rounded up to whole chunks."""
-    raw = max(1, cfg.total_steps // (cfg.ppo.num_envs * cfg.ppo.unroll * cfg.env.policy_period))
+    raw = max(1, cfg.total_steps // (cfg.ppo.num_envs * cfg.ppo.unroll * policy_period_of(cfg)))
     chunk = max(1, cfg.chunk_updates)
     return math.ceil(raw / chunk) * chunk
 
@@ -210,7 +216,7 @@ def make_train(cfg: TrainConfig, env, *, max_traces: int | None = None) -> Train
                          "train it with devices = 1")
     num_updates = num_updates_of(cfg)
     v_reset = jax.vmap(env.reset)
-    period = cfg.env.policy_period
+    period = policy_period_of(cfg)
     v_step = jax.vmap(held_step(env.step, period))
     v_teacher = None
     if ppo.teacher_coef:
