@@ -27,27 +27,25 @@ COUNT_PREFIX = "n_"  # event count: summed
 
 
 def combine_steps(trs: Transition) -> Transition:
-    """k control steps' Transitions (leaves with a leading axis k) -> the held step's Transition."""
-    done = trs.terminated | trs.truncated  # (k, ...)
+    """k control steps' Transitions of one env (leaves with a leading axis k) -> the held step's
+    Transition (vmap it for a batch)."""
+    done = trs.terminated | trs.truncated  # (k,)
     k = done.shape[0]
-    before = jnp.cumsum(done, axis=0) - done  # episode ends before each step
-    counted = before == 0  # (k, ...): the steps of the episode the decision was made in
-    last = jnp.where(jnp.any(done, axis=0), jnp.argmax(done, axis=0), k - 1)  # (...)
-    w = counted.astype(jnp.float32)
+    last = jnp.where(jnp.any(done), jnp.argmax(done), k - 1)  # the decision's last counted step
+    w = (jnp.arange(k) <= last).astype(jnp.float32)  # (k,): the steps of the episode it was made in
 
     def at_last(x):
-        idx = last.reshape((1,) + last.shape + (1,) * (x.ndim - 1 - last.ndim))
-        return jnp.take_along_axis(x, jnp.broadcast_to(idx, (1,) + x.shape[1:]), axis=0)[0]
+        return x[last]
 
     def masked_sum(x):
-        return jnp.sum(x * w.reshape(w.shape + (1,) * (x.ndim - w.ndim)).astype(x.dtype), axis=0)
+        return jnp.tensordot(w.astype(x.dtype), x, axes=1)
 
     def metric(name, x):
         if name.startswith(EPISODE_PREFIX):
             return at_last(x)
         if name.startswith(COUNT_PREFIX):
             return masked_sum(x)
-        return masked_sum(x.astype(jnp.float32)) / jnp.sum(w, axis=0)
+        return masked_sum(x.astype(jnp.float32)) / jnp.sum(w)
 
     return Transition(
         obs=jax.tree.map(lambda x: x[0], trs.obs), action=trs.action[0], reward=masked_sum(trs.reward),
