@@ -11,7 +11,7 @@
 set -eu
 FROM=${1:-.whl}; TO=${2:-.whl_device}
 die() { echo "device_wheels.sh: $*" >&2; exit 2; }
-compgen -G "$FROM/*.whl" > /dev/null || die "no wheels in '$FROM' (see shared/gpu/NOTES.md for how to download them)"
+compgen -G "$FROM/*.whl" > /dev/null || die "no wheels in '$FROM' (bash scripts/download_wheels.sh downloads them)"
 [ "$FROM" != "$TO" ] || die "FROM and TO are both '$FROM'; valid: two folders"
 mkdir -p "$TO" && rm -f "$TO"/*.whl
 n=0

@@ -465,6 +465,9 @@ class PPOConfig:
     adam_b1: float = 0.9
     adam_b2: float = 0.999
     adam_eps: float = 1e-8
+    # With env.policy_period K > 1 a transition's reward is the sum over K control steps, so the
+    # returns are about K times those at K = 1 while the value clip stays at clip_eps; 1/K puts
+    # them back (README, 'The decision period on the card').
     reward_scale: float = 1.0
     # Beyond the paper, off by default: a teacher term in the loss, teacher_coef x the mean over
     # the minibatch of |policy mean - teacher command|^2, where the teacher is the privileged path

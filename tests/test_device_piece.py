@@ -1,7 +1,8 @@
 """scripts/device_piece.sh, the GPU pieces' wrapper, run here on the tiny preset: the packed run,
 the log's return code and the checkpoint parts that put the newest checkpoint back; a pack over
 PART_BYTES left in parts; a run cut at LIM; and its usage errors (one line, exit 2, nothing
-written)."""
+written); scripts/device_wheels.sh's training subset, and scripts/download_wheels.sh asking
+for pyproject.toml's pins."""
 import io
 import os
 import re
@@ -131,3 +132,36 @@ def test_device_wheels_without_wheels_is_a_one_line_error(tmp_path):
     assert proc.returncode == 2
     assert proc.stderr.count("\n") == 1 and "no wheels in 'missing'" in proc.stderr, proc.stderr
     assert not (tmp_path / ".whl_device").exists()
+
+
+DOWNLOAD_SCRIPT = ROOT / "scripts" / "download_wheels.sh"
+
+
+def test_download_wheels_asks_for_pyprojects_pins(tmp_path):
+    """DRY=1 prints one pip download per wheel into DIR, and every `==` pin of pyproject.toml's
+    dependencies is asked for at that version (the device machine runs what CI tests)."""
+    import tomllib
+
+    deps = tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]["dependencies"]
+    pins = {d.replace(" ", "") for d in deps if "==" in d}
+    assert pins, deps
+    proc = subprocess.run(["bash", str(DOWNLOAD_SCRIPT), "wheels"], cwd=tmp_path, capture_output=True,
+                          text=True, env=dict(os.environ, DRY="1"))
+    assert proc.returncode == 0, proc.stderr
+    lines = proc.stdout.splitlines()
+    assert all(" pip download " in ln and " -d wheels " in ln and "--python-version 3.12" in ln for ln in lines)
+    asked = [ln.split()[-1] for ln in lines]
+    assert pins <= set(asked), (pins, asked)
+    assert len(asked) == len({a.split("==")[0] for a in asked})  # one version of each
+    assert not (tmp_path / "wheels").exists()
+
+
+def test_download_wheels_refuses_a_second_version_of_a_pin(tmp_path):
+    wheels = tmp_path / "wheels"
+    wheels.mkdir()
+    stale = wheels / "mujoco_mjx-3.16.0-py3-none-any.whl"
+    stale.write_bytes(b"old")
+    proc = subprocess.run(["bash", str(DOWNLOAD_SCRIPT), "wheels"], cwd=tmp_path, capture_output=True, text=True)
+    assert proc.returncode == 2
+    assert proc.stderr.count("\n") == 1 and "mujoco-mjx 3.16.0, not the pinned 3.17.0" in proc.stderr, proc.stderr
+    assert [p.name for p in wheels.iterdir()] == [stale.name]

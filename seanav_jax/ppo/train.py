@@ -49,7 +49,9 @@ Metrics of one update (scalars per seed):
   ppo/nonfinite                                     what went non-finite first, over the update's minibatches:
                                                     0 nothing, 1 the loss, 2 the gradient, 3 the parameters
                                                     after an Adam step (names: NONFINITE)
-  reward/mean                                       mean reward per env step (unscaled)
+  reward/mean                                       mean reward per learner transition (unscaled): per
+                                                    control step at env.policy_period 1, else the sum
+                                                    over the K control steps of a decision
   reward/<term>                                     mean of every ``transition.terms`` entry
   env/<key>                                         ``transition.metrics``: keys starting with
                                                     ``episode_`` averaged over steps where an episode
