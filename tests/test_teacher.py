@@ -32,8 +32,9 @@ def test_update_logs_a_finite_teacher_loss():
     # a fresh policy commands about 0 while the teacher walks at up to 1 m/s and turns at up to 2 rad/s
     assert np.isfinite(loss) and 0.0 < loss < 3.0 ** 2 + 2.0 ** 2
     off = make_train(PRESETS["tiny"], BaseNavEnv(PRESETS["tiny"].env))
-    _, metrics_off = jax.jit(off.update)(off.init(jax.random.PRNGKey(0)))
-    assert "loss/teacher" not in metrics_off
+    # the metrics' names need a trace, not a compile
+    _, metrics_off = jax.eval_shape(off.update, off.init(jax.random.PRNGKey(0)))
+    assert "loss/policy" in metrics_off and "loss/teacher" not in metrics_off
 
 
 def test_train_cli_refuses_a_teacher_without_the_field(tmp_path):
