@@ -373,7 +373,10 @@ class EnvConfig:
     # held in between. 1 (every shipped policy) decides every dt. With k > 1 the learner's
     # transitions are k dt long (ppo/action_hold.py): gamma and gae_lambda then discount per
     # decision, so gamma 0.99 spans k x 2 s, and a 48-step rollout k x 0.96 s; evaluation and the
-    # exported Controller hold the command too. Base tier only.
+    # exported Controller hold the command too. Base tier only. Measured with the detour preset
+    # on the GPU it does not pay: K = 2 at twice the steps (K = 1's number of PPO updates) reads
+    # hard SR 87.84 against 88.00 in more wall time, and at equal steps K = 2 and 5 read 84.00 and
+    # 74.67 (README, 'The decision period at equal updates, ...').
     policy_period: int = 1
     body: BodyConfig = field(default_factory=BodyConfig)
     servo: ServoConfig = field(default_factory=ServoConfig)
@@ -444,15 +447,19 @@ class PPOConfig:
     # rsl_rl clips the value loss around V_old by clip_eps too. Our returns are tens in size
     # (collision weight 300), so this clip may slow the critic. Off, in 2M-step CPU fine-tunes
     # with termination at three training seeds, the critic fit better and hard CR fell by about a
-    # third on both shapes for 3 points of hard SR (README, 'The value clip off'); not yet
-    # trained from scratch.
+    # third on both shapes for 3 points of hard SR (README, 'The value clip off'); from scratch
+    # with the detour preset on the GPU the critic fit a little better (explained variance 0.949
+    # against 0.940) at the same contacts and hard SR 86.34 against 88.00 (README, 'The decision
+    # period at equal updates, the value clip off from scratch, and half the steps').
     clip_value: bool = True
     value_coef: float = 1.0
     # OPEN: 0. With 0.005 the policy std grew from 0.6 to 1.5 over 60M steps on the H100 and
     # training success stalled at 0.7 (results/tuning/entropy_0005_probe.json); the command
     # noise of Table 5 explores too.
     entropy_coef: float = 0.0
-    lr: float = 3e-4  # the starting learning rate of either schedule
+    # The starting learning rate of either schedule. 6e-4 read hard SR 79.00 against 68.67 in one
+    # 3M-step CPU run of the detour preset (README, 'The decision period at equal updates, ...').
+    lr: float = 3e-4
     # OPEN: "linear" decays lr to lr_final_frac * lr over the run; "adaptive" is rsl_rl's
     # KL rule (adam.kl_adaptive_lr, applied before every minibatch step): lr / 1.5 when the
     # policy moved more than 2 desired_kl, x 1.5 below desired_kl / 2, within [lr_min, lr_max].
@@ -467,7 +474,7 @@ class PPOConfig:
     adam_eps: float = 1e-8
     # With env.policy_period K > 1 a transition's reward is the sum over K control steps, so the
     # returns are about K times those at K = 1 while the value clip stays at clip_eps; 1/K puts
-    # them back (README, 'The decision period on the card').
+    # them back (README, 'The decision period on the card, and the critic's scale').
     reward_scale: float = 1.0
     # Beyond the paper, off by default: a teacher term in the loss, teacher_coef x the mean over
     # the minibatch of |policy mean - teacher command|^2, where the teacher is the privileged path
