@@ -457,8 +457,9 @@ class PPOConfig:
     # training success stalled at 0.7 (results/tuning/entropy_0005_probe.json); the command
     # noise of Table 5 explores too.
     entropy_coef: float = 0.0
-    # The starting learning rate of either schedule. 6e-4 read hard SR 79.00 against 68.67 in one
-    # 3M-step CPU run of the detour preset (README, 'The decision period at equal updates, ...').
+    # The starting learning rate of either schedule. 6e-4 read hard SR 79.00 and 75.00 against
+    # 68.67 and 66.67 in two 3M-step CPU runs of the detour preset (README, 'The decision period
+    # at equal updates, ...'); not yet on a card.
     lr: float = 3e-4
     # OPEN: "linear" decays lr to lr_final_frac * lr over the run; "adaptive" is rsl_rl's
     # KL rule (adam.kl_adaptive_lr, applied before every minibatch step): lr / 1.5 when the
