@@ -122,6 +122,7 @@ def test_evaluate_cli_writes_the_json_shape(tmp_path):
         assert r["trials"] == 3 and r["seeds"] == 2 and r["SR"] + r["TR"] == 100.0
         assert set(r["scene_stats"]) == {"coverage", "obstacles"}
     assert {"commit", "command", "device", "wall_s", "date"} <= set(res["provenance"])
+    assert res["provenance"]["training"] == {"note": "test"}  # the policy file's own provenance
     assert res["hard"]["scene_stats"]["coverage"] > res["easy"]["scene_stats"]["coverage"]
 
 

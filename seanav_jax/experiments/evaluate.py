@@ -451,7 +451,7 @@ def main(argv=None) -> int:
             check_export_path(args.export_scene)
         except SceneFormatError as e:
             fail(str(e))
-    params, cfg, _ = load_policy_seeds_or_fail(args.policy, args.policy_seed)
+    params, cfg, trained = load_policy_seeds_or_fail(args.policy, args.policy_seed)
     trained_tier = cfg.env.tier
     trained_shape = {f: getattr(cfg.env.body, f) for f in SHAPE_FIELDS}
     cfg = with_randomization(with_collision_shape(cfg, args.collision_shape), args.randomization)
@@ -490,6 +490,8 @@ def main(argv=None) -> int:
                                        collision_shape=args.collision_shape,
                                        collision_shape_m={f: getattr(cfg.env.body, f) for f in SHAPE_FIELDS},
                                        trained_shape_m=trained_shape,
+                                       # the policy file's own: which run, commit and card made it
+                                       training=trained or None,
                                        **({"walker": walker} if walker else {}))
     print(format_table(results, falls=cfg.env.tier == "legged"))
     if out is not None:
