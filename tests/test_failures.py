@@ -144,6 +144,7 @@ def test_policy_seed_sorts_one_training_seeds_failures(tmp_path):
     assert drive["easy"]["failures"] == stand["easy"]["failures"] == 4  # 2 s is too short for the 6 m goals
     assert (drive["easy"]["frozen"], stand["easy"]["frozen"]) == (0, 4)
     assert (drive["provenance"]["policy_seed"], stand["provenance"]["policy_seed"]) == (0, 1)
+    assert drive["provenance"]["training"] == {"note": "test"}  # the policy file's own provenance
 
 
 @pytest.mark.parametrize("argv, says", [

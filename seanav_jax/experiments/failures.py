@@ -372,7 +372,7 @@ def main(argv=None) -> int:
         fail(error, PROG)
     if args.freeze_s > args.horizon:
         fail(f"--freeze-s {args.freeze_s} is longer than --horizon {args.horizon}", PROG)
-    params, cfg, _ = load_policy_seeds_or_fail(args.policy, args.policy_seed)
+    params, cfg, trained = load_policy_seeds_or_fail(args.policy, args.policy_seed)
     cfg = with_randomization(cfg, args.randomization)
     t0 = time.time()
     try:
@@ -385,7 +385,9 @@ def main(argv=None) -> int:
                             "seed": args.seed, "first_seed": args.first_seed, "freeze_s": args.freeze_s,
                             "near_m": args.near,
                             "action_noise": args.action_noise, "arena_gap_m": args.arena_gap, "traps": args.traps,
-                            "randomization": args.randomization}
+                            "randomization": args.randomization,
+                            # the policy file's own: which run, commit and card made it (as evaluate's)
+                            "training": trained or None}
     print(format_report(report))
     if args.json:
         Path(args.json).parent.mkdir(parents=True, exist_ok=True)
