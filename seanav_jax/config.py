@@ -457,9 +457,11 @@ class PPOConfig:
     # training success stalled at 0.7 (results/tuning/entropy_0005_probe.json); the command
     # noise of Table 5 explores too.
     entropy_coef: float = 0.0
-    # The starting learning rate of either schedule. 6e-4 read hard SR 79.00 and 75.00 against
-    # 68.67 and 66.67 in two 3M-step CPU runs of the detour preset (README, 'The decision period
-    # at equal updates, ...'); not yet on a card.
+    # The starting learning rate of either schedule (rsl_rl's 1e-3 with its adaptive rule; 3e-4
+    # is the usual fixed-schedule PPO value). With the detour preset on a card, 6e-4 read hard SR
+    # 89.50 against 88.00 at 1e8 steps and 87.16 twice against 84.00 and 86.34 at 5e7 (README,
+    # 'The learning rate on the card'): within noise at 1e8, about half the steps to the same
+    # level. The detour_fast preset takes it; every other preset keeps 3e-4.
     lr: float = 3e-4
     # OPEN: "linear" decays lr to lr_final_frac * lr over the run; "adaptive" is rsl_rl's
     # KL rule (adam.kl_adaptive_lr, applied before every minibatch step): lr / 1.5 when the
@@ -580,6 +582,11 @@ DETOUR_PRESET = replace(FAN_PRESET, **{
     "env.scene.box_fraction": 0.75, "env.scene.detour_goal_share": 0.5, "env.sensor.visit_memory": True,
     "env.reward.revisit": 2.0})
 
+# The detour preset at twice its learning rate and half its steps (850 updates): hard SR 87.16
+# over seeds 0-5 with master seeds 1 and 2 alike, in 207-211 s of training on an H200 (README,
+# 'The learning rate on the card'), against detour's 88.00 in 395 s on an H100.
+DETOUR_FAST_PRESET = replace(DETOUR_PRESET, **{"total_steps": 50_000_000, "ppo.lr": 6e-4})
+
 PRESETS = {
     # The paper's geometry: 1280 envs x 48 steps, three seeds vmapped, on one GPU.
     "paper": TrainConfig(),
@@ -590,6 +597,7 @@ PRESETS = {
                        ppo=PPOConfig(num_envs=128, unroll=48)),
     "fan": FAN_PRESET,
     "detour": DETOUR_PRESET,
+    "detour_fast": DETOUR_FAST_PRESET,
     # Seconds, for tests and smoke runs.
     "tiny": TrainConfig(total_steps=2 * 16 * 8, seeds=1, chunk_updates=1,
                         ppo=PPOConfig(num_envs=16, unroll=8, num_minibatches=2, epochs=1,

@@ -41,6 +41,18 @@ def test_preset_is_the_shipped_policy_run(preset, path, master_seed):
     assert cfg.ppo == PRESETS["paper"].ppo and cfg.env != PRESETS["paper"].env  # the paper's learner, another env
 
 
+@pytest.mark.parametrize("name", ["gpu_detour_lr6e-4_52Mx3", "gpu_detour_lr6e-4_seed2_52Mx3"])
+def test_detour_fast_is_the_measured_run(name):
+    """`--preset detour_fast` is the config of the two card runs its comment quotes: their recorded
+    command resolves to it, and each ran all its updates."""
+    trained = json.loads((RESULTS.parent / "tuning" / f"{name}.json").read_text())["provenance"]["training"]
+    args = build_parser().parse_args(shlex.split(trained["command"])[1:])
+    cfg = resolve_config(args)[0]
+    assert cfg == PRESETS["detour_fast"] and trained["updates"] == trained["planned_updates"] == 850
+    assert cfg.ppo.lr == 2 * PRESETS["detour"].ppo.lr and cfg.total_steps == PRESETS["detour"].total_steps // 2
+    assert cfg.env == PRESETS["detour"].env
+
+
 def test_shipped_names_resolve_and_paths_win(tmp_path, monkeypatch):
     assert policy_path("seanav_fan") == FAN_POLICY and policy_path("seanav_base") == SHIPPED_POLICY
     assert policy_path("seanav_detour") == DETOUR_POLICY

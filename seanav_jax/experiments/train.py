@@ -77,7 +77,8 @@ def build_parser() -> ArgumentParser:
     p.add_argument("--preset", choices=sorted(PRESETS), default=None,
                    help="paper (GPU default), cpu (CPU default, ~15 min on 2 cores), tiny (seconds), "
                         "fan (the shipped seanav_fan policy's run: paper plus collision termination, a 360° ray fan and five more changes; GPU), "
-                        "detour (seanav_detour's, with --seed 1: fan in the detour rooms with the visit memory and the revisit penalty; GPU)")
+                        "detour (seanav_detour's, with --seed 1: fan in the detour rooms with the visit memory and the revisit penalty; GPU), "
+                        "detour_fast (detour at twice the learning rate and half the steps: about 210 s of a card)")
     add_run_flags(p, "the policy and its evaluation")
     p.add_argument("--disable", nargs="+", default=[], metavar="NAME", help="ablations (see experiments.ablate --help)")
     p.add_argument("--eval-trials", type=int, default=None, help="trials per difficulty and seed in the final evaluation")
