@@ -466,6 +466,8 @@ class PPOConfig:
     # OPEN: "linear" decays lr to lr_final_frac * lr over the run; "adaptive" is rsl_rl's
     # KL rule (adam.kl_adaptive_lr, applied before every minibatch step): lr / 1.5 when the
     # policy moved more than 2 desired_kl, x 1.5 below desired_kl / 2, within [lr_min, lr_max].
+    # From 1e-3 with the detour preset it read as the linear 3e-4 in two 3M-step CPU runs
+    # (README, 'The learning rate on the card').
     lr_schedule: str = "linear"
     lr_final_frac: float = 0.1  # OPEN: linear decay to 10 % over the run, a stable end of training
     desired_kl: float = 0.01  # rsl_rl / legged_gym default
