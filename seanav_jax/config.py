@@ -460,8 +460,8 @@ class PPOConfig:
     # The starting learning rate of either schedule (rsl_rl's 1e-3 with its adaptive rule; 3e-4
     # is the usual fixed-schedule PPO value). With the detour preset on a card, 6e-4 read hard SR
     # 89.50 against 88.00 at 1e8 steps and 87.16 twice against 84.00 and 86.34 at 5e7 (README,
-    # 'The learning rate on the card'): within noise at 1e8, about half the steps to the same
-    # level. The detour_fast preset takes it; every other preset keeps 3e-4.
+    # 'The learning rate on the card'): within noise at 1e8, about half the steps to nearly the
+    # same level. The detour_fast preset takes it; every other preset keeps 3e-4.
     lr: float = 3e-4
     # OPEN: "linear" decays lr to lr_final_frac * lr over the run; "adaptive" is rsl_rl's
     # KL rule (adam.kl_adaptive_lr, applied before every minibatch step): lr / 1.5 when the
